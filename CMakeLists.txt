@@ -1,0 +1,105 @@
+cmake_minimum_required(VERSION 3.18)
+project(ctba VERSION 0.1.0 LANGUAGES C)
+
+set(CMAKE_C_STANDARD 11)
+set(CMAKE_C_STANDARD_REQUIRED ON)
+set(CMAKE_C_EXTENSIONS OFF)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release)
+endif()
+option(CTBA_WERROR "Treat warnings as errors" OFF)
+option(CTBA_SANITIZE "Build with ASan + UBSan" OFF)
+option(CTBA_FUZZ "Build the libFuzzer parser target (clang)" OFF)
+
+add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wno-unused-parameter)
+add_compile_definitions(_POSIX_C_SOURCE=200809L)
+if(CTBA_WERROR)
+  add_compile_options(-Werror)
+endif()
+if(CTBA_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(UDUNITS REQUIRED IMPORTED_TARGET udunits)
+pkg_check_modules(LAPACKE REQUIRED IMPORTED_TARGET lapacke)
+pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
+pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET matio)
+pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
+find_library(SUN_CVODE sundials_cvode REQUIRED)
+find_library(SUN_KINSOL sundials_kinsol REQUIRED)
+find_library(SUN_NVEC sundials_nvecserial REQUIRED)
+find_library(SUN_LSDENSE sundials_sunlinsoldense REQUIRED)
+find_library(SUN_MATDENSE sundials_sunmatrixdense REQUIRED)
+find_library(LAPACK_LIB lapack REQUIRED)
+
+# ---- the bond-graph engine (library + bg command) -------------------------------------
+file(GLOB BG_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/*.c)
+list(FILTER BG_SOURCES EXCLUDE REGEX ".*/bg_main\\.c$")
+add_library(bgengine STATIC ${BG_SOURCES})
+target_include_directories(bgengine PUBLIC ${CMAKE_SOURCE_DIR}/include PRIVATE ${CMAKE_SOURCE_DIR}/src)
+target_link_libraries(bgengine PUBLIC PkgConfig::UDUNITS PkgConfig::LAPACKE ${LAPACK_LIB}
+  ${SUN_CVODE} ${SUN_KINSOL} ${SUN_LSDENSE} ${SUN_MATDENSE} ${SUN_NVEC} m)
+
+add_executable(bg ${CMAKE_SOURCE_DIR}/src/bg_main.c)
+target_include_directories(bg PRIVATE ${CMAKE_SOURCE_DIR}/src)
+target_link_libraries(bg PRIVATE bgengine)
+
+# ---- the CTBA application (ctba command) ----------------------------------------------
+# The vehicle's .bg files are embedded in the binary so every command works with no file.
+file(GLOB CTBA_MODEL_FILES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/model/*.bg)
+set(EMBED_C ${CMAKE_BINARY_DIR}/ctba_embedded_models.c)
+add_custom_command(OUTPUT ${EMBED_C}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${EMBED_C} -DDIR=${CMAKE_SOURCE_DIR}/model -P ${CMAKE_SOURCE_DIR}/scripts/embed.cmake
+  DEPENDS ${CTBA_MODEL_FILES} ${CMAKE_SOURCE_DIR}/scripts/embed.cmake
+  COMMENT "Embedding vehicle model files")
+file(GLOB CTBA_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/app/*.c)
+list(FILTER CTBA_SOURCES EXCLUDE REGEX ".*/ctba_main\\.c$")
+add_library(ctbaapp STATIC ${CTBA_SOURCES} ${EMBED_C})
+target_include_directories(ctbaapp PUBLIC ${CMAKE_SOURCE_DIR}/app)
+target_link_libraries(ctbaapp PUBLIC bgengine PkgConfig::PLPLOT PkgConfig::MATIO)
+
+add_executable(ctba ${CMAKE_SOURCE_DIR}/app/ctba_main.c)
+target_link_libraries(ctba PRIVATE ctbaapp)
+
+# ---- tests (cmocka under CTest) --------------------------------------------------------
+enable_testing()
+file(GLOB TEST_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/test_*.c)
+foreach(src ${TEST_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR}/src ${CMAKE_SOURCE_DIR}/app ${CMAKE_SOURCE_DIR}/tests)
+  target_link_libraries(${name} PRIVATE ctbaapp PkgConfig::CMOCKA)
+  target_compile_definitions(${name} PRIVATE
+    SOURCE_DIR="${CMAKE_SOURCE_DIR}" BG_EXE="$<TARGET_FILE:bg>" CTBA_EXE="$<TARGET_FILE:ctba>")
+  add_dependencies(${name} bg ctba)
+  add_test(NAME ${name} COMMAND ${name} WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+  set_tests_properties(${name} PROPERTIES TIMEOUT 600)
+endforeach()
+file(GLOB TEST_SCRIPTS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/cli_*.sh)
+foreach(src ${TEST_SCRIPTS})
+  get_filename_component(name ${src} NAME_WE)
+  add_test(NAME ${name} COMMAND sh ${src} $<TARGET_FILE:bg> $<TARGET_FILE:ctba> ${CMAKE_SOURCE_DIR}
+           WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+endforeach()
+
+# ---- benchmarks ------------------------------------------------------------------------
+file(GLOB BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/bench/bench_*.c)
+foreach(src ${BENCH_SOURCES})
+  get_filename_component(name ${src} NAME_WE)
+  add_executable(${name} ${src})
+  target_include_directories(${name} PRIVATE ${CMAKE_SOURCE_DIR}/src ${CMAKE_SOURCE_DIR}/app)
+  target_link_libraries(${name} PRIVATE ctbaapp)
+  target_compile_definitions(${name} PRIVATE SOURCE_DIR="${CMAKE_SOURCE_DIR}")
+endforeach()
+
+# ---- fuzzing ---------------------------------------------------------------------------
+if(CTBA_FUZZ)
+  add_executable(fuzz_parser ${CMAKE_SOURCE_DIR}/fuzz/fuzz_parser.c ${BG_SOURCES})
+  target_include_directories(fuzz_parser PRIVATE ${CMAKE_SOURCE_DIR}/include ${CMAKE_SOURCE_DIR}/src)
+  target_compile_options(fuzz_parser PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_options(fuzz_parser PRIVATE -fsanitize=fuzzer,address,undefined)
+  target_link_libraries(fuzz_parser PRIVATE PkgConfig::UDUNITS PkgConfig::LAPACKE ${LAPACK_LIB}
+    ${SUN_CVODE} ${SUN_KINSOL} ${SUN_LSDENSE} ${SUN_MATDENSE} ${SUN_NVEC} m)
+endif()

@@ -1,0 +1,174 @@
+/*
+** bg.h -- the public interface of the bond-graph engine.
+**
+** A bg_model is one bond graph on its way through the pipeline:
+**
+**   .bg text --parse--> AST --elaborate--> flat bond graph --causality--> causal graph
+**     --equations--> expression DAG --> tape (right-hand side, Jacobian, outputs)
+**     --> simulate (CVODE) / equilibrium (KINSOL) / modes (LAPACK) / print / DOT / C.
+**
+** Load text with bg_model_load_file() or bg_model_load_string() (several calls may register
+** files that `import` finds by name, for models embedded in a program), then bg_model_compile().
+** After compilation the state, parameter, input and output tables are fixed; parameter and
+** input values may change at any time without recompiling.
+**
+** Conventions.  Every call that can fail returns an int status: 0 (BG_OK) or a negative
+** bg_status code; the message is kept in the model (bg_model_errmsg), never in a global, and
+** model errors read "file:line:col: error: message".  Strings returned by the model are owned by
+** it and live as long as it does.  Vectors are arrays of double in the model's order; matrices
+** are dense column-major (M[i + j*rows]).  All quantities are SI.
+*/
+#ifndef BG_H
+#define BG_H
+
+#include <stdio.h>
+#include <stddef.h>
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define BG_API extern
+
+/* Status codes: name, value, message. */
+#define BG_STATUS_LIST(X)                                           \
+  X(OK, 0, "ok")                                                    \
+  X(ENOMEM, -1, "out of memory")                                    \
+  X(EIO, -2, "cannot read or write a file")                         \
+  X(ESYNTAX, -3, "syntax error")                                    \
+  X(ENAME, -4, "unknown or duplicate name")                         \
+  X(EUNIT, -5, "bad unit")                                          \
+  X(EMODEL, -6, "invalid bond graph")                               \
+  X(ECAUSAL, -7, "causality cannot be assigned")                    \
+  X(ELOOP, -8, "algebraic loop cannot be solved")                   \
+  X(EDERIV, -9, "storage element in derivative causality")          \
+  X(ESOLVER, -10, "solver failure")                                 \
+  X(EARG, -11, "invalid argument")                                  \
+  X(ESTATE, -12, "model not in the right state for this call")      \
+  X(EVALUE, -13, "value out of range")
+
+typedef enum {
+#define X(name, value, msg) BG_##name = value,
+  BG_STATUS_LIST(X)
+#undef X
+} bg_status;
+
+BG_API const char *bg_status_string(int status);
+
+typedef struct bg_model bg_model;
+
+/* ---- building ------------------------------------------------------------------------- */
+
+BG_API bg_model *bg_model_new(void);                 /* NULL when out of memory */
+BG_API void bg_model_free(bg_model **m);             /* accepts NULL; clears *m */
+BG_API const char *bg_model_errmsg(const bg_model *m);  /* last error, "" if none */
+
+/* Parse a file (its directory is searched by `import`).  The first file loaded is the top-level
+** model; later ones only contribute subsystem definitions. */
+BG_API int bg_model_load_file(bg_model *m, const char *path);
+/* Same for text in memory; name is used in messages and by `import "name"`.
+** If top is 0 the text only registers subsystems for `import`. */
+BG_API int bg_model_load_string(bg_model *m, const char *name, const char *text, int top);
+
+/* Override a parameter's value (by name) before or after compiling; SI units. */
+BG_API int bg_model_set(bg_model *m, const char *name, double value);
+
+/* Elaborate subsystems, assign causality, build the equations and compile the tapes.
+** On a causality problem the status is BG_ECAUSAL/BG_EDERIV/BG_ELOOP and
+** bg_model_print_causality() still reports every bond and problem. */
+BG_API int bg_model_compile(bg_model *m);
+
+/* ---- tables --------------------------------------------------------------------------- */
+
+BG_API int bg_model_nstates(const bg_model *m);
+BG_API const char *bg_model_state_name(const bg_model *m, int i);   /* "p_mass", "q_spring" */
+BG_API int bg_model_state_index(const bg_model *m, const char *name);  /* -1 if absent */
+BG_API int bg_model_nparams(const bg_model *m);
+BG_API const char *bg_model_param_name(const bg_model *m, int i);
+BG_API int bg_model_param_index(const bg_model *m, const char *name);
+BG_API double bg_model_param_value(const bg_model *m, int i);
+BG_API int bg_model_set_param(bg_model *m, int i, double value);   /* dependents recomputed */
+BG_API int bg_model_ninputs(const bg_model *m);
+BG_API const char *bg_model_input_name(const bg_model *m, int i);
+BG_API int bg_model_input_index(const bg_model *m, const char *name);
+/* Replace input i's expression by a constant, or by a function of time (fn NULL: back to the
+** model's own expression).  fn is called with the model's user pointer. */
+BG_API int bg_model_set_input_value(bg_model *m, int i, double value);
+BG_API int bg_model_set_input_fn(bg_model *m, int i, double (*fn)(double t, void *ud), void *ud);
+BG_API int bg_model_noutputs(const bg_model *m);
+BG_API const char *bg_model_output_name(const bg_model *m, int i);
+BG_API const char *bg_model_output_unit(const bg_model *m, int i);  /* "" if none given */
+BG_API int bg_model_output_index(const bg_model *m, const char *name);
+
+/* ---- evaluation (after compile) -------------------------------------------------------- */
+
+BG_API int bg_model_rhs(bg_model *m, double t, const double *x, double *xdot);
+BG_API int bg_model_outputs(bg_model *m, double t, const double *x, double *y);
+BG_API int bg_model_jacobian(bg_model *m, double t, const double *x, double *J);  /* n x n */
+BG_API int bg_model_input_jacobian(bg_model *m, double t, const double *x, double *B); /* n x nu */
+/* Output Jacobians: C (ny x n) and D (ny x nu). */
+BG_API int bg_model_output_jacobian(bg_model *m, double t, const double *x, double *C, double *D);
+/* Energy bookkeeping at (t, x): stored energy, power dissipated in R elements and fields, and
+** net power delivered by sources.  d(stored)/dt = p_source - p_dissipated holds exactly. */
+BG_API int bg_model_energy(bg_model *m, double t, const double *x, double *stored,
+                           double *p_dissipated, double *p_source);
+/* Initial state: the values given in the model (`init` or zeros). */
+BG_API int bg_model_initial_state(const bg_model *m, double *x);
+
+/* ---- solving --------------------------------------------------------------------------- */
+
+typedef struct {
+  double rtol, atol;      /* defaults 1e-8, 1e-10 */
+  double h_max;           /* 0 = no limit */
+  long max_steps;         /* per output interval; 0 = default */
+} bg_sim_opts;
+
+/* Called at every output time with the state and the outputs; nonzero stops. */
+typedef int (*bg_sim_fn)(double t, const double *x, const double *y, void *ud);
+
+/* Integrate x (initial state in, final state out) from t0 to t_end with output every dt_out.
+** Energy: when energy is not NULL, energy[0..3) receive the source work, the dissipated work
+** and the residual of the power balance (stored(t_end) - stored(t0) - source + dissipated). */
+BG_API int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, double *x,
+                             double t_end, double dt_out, bg_sim_fn fn, void *ud,
+                             double energy[3]);
+
+/* Equilibrium x' = 0 at time t; x is the initial guess in, the solution out. */
+BG_API int bg_model_equilibrium(bg_model *m, double t, double *x);
+
+/* Eigenvalues of the Jacobian at (t, x): re[n], im[n] (n = nstates), sorted by |lambda|;
+** vr (n x n, LAPACK's real packing of complex pairs) may be NULL. */
+BG_API int bg_model_modes(bg_model *m, double t, const double *x, double *re, double *im,
+                          double *vr);
+
+/* ---- printing -------------------------------------------------------------------------- */
+
+typedef enum { BG_PRINT_TEXT, BG_PRINT_LATEX } bg_print_format;
+
+/* Every bond with the side that sets its effort, the states, and every causality problem. */
+BG_API int bg_model_print_causality(const bg_model *m, FILE *out);
+/* The state equations, as in the paper's Appendix: dp_NAME/dt = ... */
+BG_API int bg_model_print_equations(const bg_model *m, FILE *out, bg_print_format fmt);
+/* For a linear model: the A, B, C, D matrices at x = 0, u = 0 (BG_EVALUE if nonlinear). */
+BG_API int bg_model_print_matrices(bg_model *m, FILE *out);
+/* Graphviz DOT: power half-arrows and causal strokes. */
+BG_API int bg_model_write_dot(const bg_model *m, FILE *out);
+/* Straight-line C for the right-hand side, the Jacobian and the outputs. */
+BG_API int bg_model_emit_c(const bg_model *m, FILE *out);
+/* Listing of the compiled right-hand-side tape. */
+BG_API int bg_model_explain(const bg_model *m, FILE *out);
+
+/* ---- units ----------------------------------------------------------------------------- */
+
+/* Convert value given in unit (udunits2 syntax: "kN/m", "N mm/deg", "km/h") to SI.  If
+** si_unit is not NULL the unit must be convertible to it (same dimension).  On failure returns
+** BG_EUNIT and writes a reason to err. */
+BG_API int bg_units_to_si(double value, const char *unit, const char *si_unit, double *si,
+                          char *err, size_t errlen);
+/* Convert an SI value to the given unit (for display). */
+BG_API int bg_units_from_si(double si, const char *unit, double *value, char *err, size_t errlen);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,25 @@
+/*
+** bg_mem.h -- the one allocator of the engine.
+**
+** Every allocation in the engine (and in the ctba application) goes through these calls, so a
+** test can make the N-th allocation fail and check that every public entry point reports
+** BG_ENOMEM cleanly (the out-of-memory loop that SQLite and Lua run).  bg_free accepts NULL.
+*/
+#ifndef BG_MEM_H
+#define BG_MEM_H
+
+#include <stddef.h>
+
+void *bg_malloc(size_t n);
+void *bg_calloc(size_t count, size_t size);
+void *bg_realloc(void *p, size_t n);
+void bg_free(void *p);
+char *bg_strdup(const char *s);
+char *bg_strndup(const char *s, size_t n);
+
+/* Test hook: fail the allocation that comes n allocations from now (n = 1: the next one) and
+** every one after it; n = 0 turns failure off.  Returns the number of allocations made since
+** the last call (to size an OOM loop). */
+long bg_mem_fail_after(long n);
+
+#endif
