@@ -120,6 +120,12 @@ double bg_dag_eval(const bg_dag *d, bg_ex e, double t, const double *x, const do
 int bg_dag_print(const bg_dag *d, bg_ex e, FILE *out, bg_print_style style, bg_leaf_namer namer,
                  void *ud);
 
+/* As bg_dag_print, but every node other than e itself for which cut(cut_ud, node) returns a
+** name is printed as that name (the C emitter's locals); cut may return a static buffer. */
+typedef const char *(*bg_node_cut)(void *cut_ud, bg_ex e);
+int bg_dag_print_cut(const bg_dag *d, bg_ex e, FILE *out, bg_print_style style,
+                     bg_leaf_namer namer, void *ud, bg_node_cut cut, void *cut_ud);
+
 /* ---- the tape: the DAG flattened into instructions, evaluated without allocation ---------- */
 
 typedef struct bg_tape bg_tape;

@@ -1,0 +1,473 @@
+/*
+** bg_graph.c -- the elaborator: statements -> the flat bond graph.
+**
+** Walks the top-level statements and, for every `use`, the subsystem's statements in a child
+** scope, declaring parameters, inputs, outputs, nodes (elements and junctions) and instances as
+** symbols of their scope, then resolves bonds and ports.  The result is flat: nodes and bonds
+** in arrays on the model, names flattened with dots ("front.mus").  Expressions stay as trees
+** tied to their scope; the equation builder resolves them once causality is known.
+** Parameters and inputs a subsystem uses without declaring are found by climbing to the
+** instantiating scopes (dynamic scope), so one set of top-level parameters serves a vehicle.
+*/
+#include "bg_int.h"
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+static const struct { const char *text; int ports; const char *syn; } ekinds[] = {
+#define X(id, text, ports, syn) {text, ports, syn},
+    BG_ELEM_KINDS(X)
+#undef X
+};
+
+const char *bg_ekind_text(bg_ekind k) { return ekinds[k].text; }
+const char *bg_ekind_synopsis(bg_ekind k) { return ekinds[k].syn; }
+
+int bg_grow(void **arr, int *cap, int need, size_t elem) {
+  if (need <= *cap) return 0;
+  int nc = *cap ? *cap * 2 : 8;
+  while (nc < need) nc *= 2;
+  void *p = bg_realloc(*arr, (size_t)nc * elem);
+  if (!p) return BG_ENOMEM;
+  *arr = p;
+  *cap = nc;
+  return 0;
+}
+
+static int oom(bg_model *m) { return bg_error(m, BG_ENOMEM, NULL, "out of memory"); }
+
+/* ---- scopes ----------------------------------------------------------------------------- */
+
+static bg_scope *scope_new(bg_model *m, bg_scope *parent, const char *inst, bg_subsys *def) {
+  bg_scope *s = bg_calloc(1, sizeof *s);
+  if (!s) return NULL;
+  size_t n = parent ? strlen(parent->prefix) + strlen(inst) + 2 : 1;
+  s->prefix = bg_malloc(n);
+  if (!s->prefix) {
+    bg_free(s);
+    return NULL;
+  }
+  if (parent) snprintf(s->prefix, n, "%s%s.", parent->prefix, inst);
+  else s->prefix[0] = 0;
+  s->parent = parent;
+  s->def = def;
+  s->next_alloc = m->scopes;
+  m->scopes = s;
+  return s;
+}
+
+static const char *symkind_text(bg_sym_kind k) {
+  static const char *t[] = {"parameter", "input", "output", "node", "bond", "instance"};
+  return t[k];
+}
+
+static int declare(bg_model *m, bg_scope *s, const char *name, bg_sym_kind kind, int index, bg_scope *inst,
+                   const bg_loc *loc) {
+  for (int i = 0; i < s->nsyms; i++) {
+    if (strcmp(s->syms[i].name, name) == 0)
+      return bg_error(m, BG_ENAME, loc, "duplicate name '%s': already a %s in this %s", name,
+                      symkind_text(s->syms[i].kind), s->def ? "subsystem" : "model");
+  }
+  if (bg_grow((void **)&s->syms, &s->capsyms, s->nsyms + 1, sizeof *s->syms)) return oom(m);
+  bg_sym *y = &s->syms[s->nsyms];
+  y->name = bg_strdup(name);
+  if (!y->name) return oom(m);
+  y->kind = kind;
+  y->index = index;
+  y->scope = inst;
+  s->nsyms++;
+  return 0;
+}
+
+static bg_sym *local(bg_scope *s, const char *name, size_t len) {
+  for (int i = 0; i < s->nsyms; i++)
+    if (strlen(s->syms[i].name) == len && strncmp(s->syms[i].name, name, len) == 0) return &s->syms[i];
+  return NULL;
+}
+
+/* Look a (possibly dotted) name up.  climb: parameters and inputs may be found in enclosing
+** scopes.  Returns 0 and *out, or -1. */
+int bg_scope_lookup(bg_scope *s, const char *name, bg_sym **out, int climb) {
+  const char *dot = strchr(name, '.');
+  if (!dot) {
+    for (bg_scope *c = s; c; c = c->parent) {
+      bg_sym *y = local(c, name, strlen(name));
+      if (y && (c == s || y->kind == BG_SYM_PARAM || y->kind == BG_SYM_INPUT)) {
+        *out = y;
+        return 0;
+      }
+      if (!climb) break;
+    }
+    return -1;
+  }
+  bg_sym *y = local(s, name, (size_t)(dot - name));
+  if (!y || y->kind != BG_SYM_SCOPE) return -1;
+  return bg_scope_lookup(y->scope, dot + 1, out, 0);
+}
+
+static char *flat_name(bg_scope *s, const char *name) {
+  size_t n = strlen(s->prefix) + strlen(name) + 1;
+  char *r = bg_malloc(n);
+  if (r) snprintf(r, n, "%s%s", s->prefix, name);
+  return r;
+}
+
+/* ---- sources and imports ------------------------------------------------------------------ */
+
+static bg_source *find_source(bg_model *m, const char *name) {
+  for (bg_source *s = m->sources; s; s = s->next)
+    if (strcmp(s->name, name) == 0) return s;
+  return NULL;
+}
+
+static char *read_file(const char *path) {
+  FILE *f = fopen(path, "rb");
+  if (!f) return NULL;
+  size_t cap = 4096, n = 0;
+  char *buf = bg_malloc(cap);
+  while (buf) {
+    size_t r = fread(buf + n, 1, cap - n - 1, f);
+    n += r;
+    if (n + 1 < cap) break;
+    cap *= 2;
+    char *nb = bg_realloc(buf, cap);
+    if (!nb) {
+      bg_free(buf);
+      buf = NULL;
+      break;
+    }
+    buf = nb;
+  }
+  fclose(f);
+  if (buf) buf[n] = 0;
+  return buf;
+}
+
+BG_INTERNAL int bg_add_source(bg_model *m, const char *name, const char *dir, char *text, bg_source **out) {
+  bg_source *s = bg_calloc(1, sizeof *s);
+  if (!s) {
+    bg_free(text);
+    return oom(m);
+  }
+  s->name = bg_strdup(name);
+  s->dir = bg_strdup(dir ? dir : "");
+  s->text = text;
+  if (!s->name || !s->dir) {
+    bg_free(s->name);
+    bg_free(s->dir);
+    bg_free(text);
+    bg_free(s);
+    return oom(m);
+  }
+  /* append, so the first loaded stays first */
+  bg_source **pp = &m->sources;
+  while (*pp) pp = &(*pp)->next;
+  *pp = s;
+  *out = s;
+  return 0;
+}
+
+static int do_imports(bg_model *m, bg_source *src);
+
+static int import_one(bg_model *m, bg_source *from, bg_stmt *st) {
+  /* a registered name first, then a file relative to the importing file */
+  if (find_source(m, st->name)) return 0;
+  char path[4096];
+  if (from->dir[0] && st->name[0] != '/') snprintf(path, sizeof path, "%s/%s", from->dir, st->name);
+  else snprintf(path, sizeof path, "%s", st->name);
+  if (find_source(m, path)) return 0;
+  char *text = read_file(path);
+  if (!text) return bg_error(m, BG_EIO, &st->name_loc, "cannot import \"%s\": no such file or registered model", st->name);
+  char dir[4096];
+  snprintf(dir, sizeof dir, "%s", path);
+  char *slash = strrchr(dir, '/');
+  if (slash) *slash = 0;
+  else snprintf(dir, sizeof dir, ".");
+  bg_source *s;
+  int rc = bg_add_source(m, path, dir, text, &s);
+  if (rc) return rc;
+  if ((rc = bg_parse_source(m, s))) return rc;
+  return do_imports(m, s);
+}
+
+static int imports_in(bg_model *m, bg_source *src, bg_stmt *st, int n) {
+  for (int i = 0; i < n; i++) {
+    if (st[i].kind != BG_ST_IMPORT) continue;
+    int rc = import_one(m, src, &st[i]);
+    if (rc) return rc;
+  }
+  return 0;
+}
+
+static int do_imports(bg_model *m, bg_source *src) {
+  return imports_in(m, src, src->stmts, src->nstmts);
+}
+
+/* ---- elaboration ---------------------------------------------------------------------------- */
+
+static int add_node(bg_model *m, bg_scope *s, bg_stmt *st) {
+  if (strchr(st->name, '.')) return bg_error(m, BG_ENAME, &st->name_loc, "element name '%s' cannot contain '.'", st->name);
+  if (bg_grow((void **)&m->nodes, &m->capnodes, m->nnodes + 1, sizeof *m->nodes)) return oom(m);
+  bg_node_t *n = &m->nodes[m->nnodes];
+  memset(n, 0, sizeof *n);
+  n->kind = st->ekind;
+  n->name = flat_name(s, st->name);
+  if (!n->name) return oom(m);
+  n->loc = st->name_loc;
+  n->scope = s;
+  n->law = st->law;
+  n->law_ax = st->expr;
+  n->matrix = st->matrix;
+  n->state0 = -1;
+  int ports = ekinds[st->ekind].ports;
+  if (ports == -2) ports = st->rows;
+  if (ports < 0) ports = 0;
+  n->n = ports;
+  if (ports) {
+    n->port_bond = bg_malloc((size_t)ports * sizeof(int));
+    if (!n->port_bond) {
+      bg_free(n->name);
+      return oom(m);
+    }
+    for (int k = 0; k < ports; k++) n->port_bond[k] = -1;
+  }
+  m->nnodes++;
+  return declare(m, s, st->name, BG_SYM_NODE, m->nnodes - 1, NULL, &st->name_loc);
+}
+
+static bg_subsys *find_sub(bg_model *m, const char *name) {
+  for (int i = 0; i < m->nsubs; i++)
+    if (strcmp(m->subs[i]->name, name) == 0) return m->subs[i];
+  return NULL;
+}
+
+static int add_param(bg_model *m, bg_scope *s, const char *name, bg_ax *ax, bg_scope *axscope, const char *unit,
+                     const bg_loc *loc) {
+  if (bg_grow((void **)&m->params, &m->capparams, m->nparams + 1, sizeof *m->params)) return oom(m);
+  bg_param *p = &m->params[m->nparams];
+  memset(p, 0, sizeof *p);
+  p->name = flat_name(s, name);
+  if (!p->name) return oom(m);
+  p->ax = ax;
+  p->scope = axscope;
+  p->unit = (char *)(unit ? unit : "");
+  p->loc = *loc;
+  p->factor = 1;
+  p->ex = BG_EX_NONE;
+  m->nparams++;
+  return declare(m, s, name, BG_SYM_PARAM, m->nparams - 1, NULL, loc);
+}
+
+static int unit_factor(bg_model *m, const char *unit, const bg_loc *loc, double *factor, double *offset) {
+  *factor = 1;
+  *offset = 0;
+  if (!unit || !unit[0]) return 0;
+  char err[256];
+  double z, one;
+  if (bg_units_to_si(0.0, unit, NULL, &z, err, sizeof err) || bg_units_to_si(1.0, unit, NULL, &one, err, sizeof err))
+    return bg_error(m, BG_EUNIT, loc, "bad unit '%s': %s", unit, err);
+  *offset = z;
+  *factor = one - z;
+  return 0;
+}
+
+static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *args_use, bg_scope *args_scope);
+
+/* Declarations of one scope, then its instances, then its connections. */
+static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use, bg_scope *use_scope) {
+  int rc;
+  /* pass 1: declarations */
+  for (int i = 0; i < n; i++) {
+    bg_stmt *t = &st[i];
+    switch (t->kind) {
+      case BG_ST_PARAM: {
+        bg_ax *ax = t->expr;
+        bg_scope *axs = s;
+        const char *unit = t->unit;
+        bg_loc loc = t->name_loc;
+        if (use) {
+          for (int k = 0; k < use->nargs; k++)
+            if (strcmp(use->args[k].name, t->name) == 0) {
+              ax = use->args[k].value;
+              axs = use_scope;
+              unit = "";
+              loc = use->args[k].loc;
+            }
+        }
+        if ((rc = add_param(m, s, t->name, ax, axs, unit, &loc))) return rc;
+        bg_param *p = &m->params[m->nparams - 1];
+        if ((rc = unit_factor(m, p->unit, &t->unit_loc, &p->factor, &p->offset))) return rc;
+        break;
+      }
+      case BG_ST_INPUT: {
+        if (bg_grow((void **)&m->inputs, &m->capinputs, m->ninputs + 1, sizeof *m->inputs)) return oom(m);
+        bg_input *u = &m->inputs[m->ninputs];
+        memset(u, 0, sizeof *u);
+        u->name = flat_name(s, t->name);
+        if (!u->name) return oom(m);
+        u->ax = t->expr;
+        u->scope = s;
+        u->unit = t->unit;
+        u->loc = t->name_loc;
+        u->ex = BG_EX_NONE;
+        m->ninputs++;
+        if ((rc = unit_factor(m, t->unit, &t->unit_loc, &u->factor, &u->offset))) return rc;
+        if ((rc = declare(m, s, t->name, BG_SYM_INPUT, m->ninputs - 1, NULL, &t->name_loc))) return rc;
+        break;
+      }
+      case BG_ST_OUTPUT: {
+        if (bg_grow((void **)&m->outputs, &m->capoutputs, m->noutputs + 1, sizeof *m->outputs)) return oom(m);
+        bg_output *o = &m->outputs[m->noutputs];
+        memset(o, 0, sizeof *o);
+        o->name = flat_name(s, t->name);
+        if (!o->name) return oom(m);
+        o->ax = t->expr;
+        o->scope = s;
+        o->unit = t->unit;
+        o->loc = t->name_loc;
+        o->ex = BG_EX_NONE;
+        m->noutputs++;
+        if ((rc = unit_factor(m, t->unit, &t->unit_loc, &o->factor, &o->offset))) return rc;
+        if ((rc = declare(m, s, t->name, BG_SYM_OUTPUT, m->noutputs - 1, NULL, &t->name_loc))) return rc;
+        break;
+      }
+      case BG_ST_ELEM:
+        if ((rc = add_node(m, s, t))) return rc;
+        break;
+      default: break;
+    }
+  }
+  if (use) {   /* every argument must name a declared parameter */
+    for (int k = 0; k < use->nargs; k++) {
+      bg_sym *y = local(s, use->args[k].name, strlen(use->args[k].name));
+      if (!y || y->kind != BG_SYM_PARAM)
+        return bg_error(m, BG_ENAME, &use->args[k].loc, "subsystem '%s' has no parameter '%s'", use->target,
+                        use->args[k].name);
+    }
+  }
+  /* pass 2: instances */
+  for (int i = 0; i < n; i++) {
+    bg_stmt *t = &st[i];
+    if (t->kind != BG_ST_USE) continue;
+    bg_subsys *def = find_sub(m, t->target);
+    if (!def) return bg_error(m, BG_ENAME, &t->target_loc, "unknown subsystem '%s' (define it or import its file)", t->target);
+    for (bg_scope *c = s; c; c = c->parent)
+      if (c->def == def) return bg_error(m, BG_EMODEL, &t->target_loc, "subsystem '%s' instantiates itself", def->name);
+    bg_scope *child = scope_new(m, s, t->name, def);
+    if (!child) return oom(m);
+    if ((rc = declare(m, s, t->name, BG_SYM_SCOPE, -1, child, &t->name_loc))) return rc;
+    if ((rc = elab_scope(m, child, def->stmts, def->nstmts, t, s))) return rc;
+  }
+  /* pass 3: ports, bonds, inits */
+  for (int i = 0; i < n; i++) {
+    bg_stmt *t = &st[i];
+    if (t->kind == BG_ST_PORT) {
+      bg_sym *y;
+      if (bg_scope_lookup(s, t->target, &y, 0) || y->kind != BG_SYM_NODE)
+        return bg_error(m, BG_ENAME, &t->target_loc, "port '%s' exposes '%s', which is not a node of subsystem '%s'",
+                        t->name, t->target, s->def->name);
+      if (strcmp(t->name, t->target) == 0) continue;   /* already visible under that name */
+      if ((rc = declare(m, s, t->name, BG_SYM_NODE, y->index, NULL, &t->name_loc))) return rc;
+    }
+  }
+  for (int i = 0; i < n; i++) {
+    bg_stmt *t = &st[i];
+    if (t->kind == BG_ST_BOND) {
+      for (int k = 0; k + 1 < t->nends; k++) {
+        bg_endpoint *e[2] = {&t->ends[k], &t->ends[k + 1]};
+        int idx[2], port[2];
+        for (int j = 0; j < 2; j++) {
+          bg_sym *y;
+          if (bg_scope_lookup(s, e[j]->ref, &y, 0) || y->kind != BG_SYM_NODE)
+            return bg_error(m, BG_ENAME, &e[j]->loc, "bond to unknown node '%s'", e[j]->ref);
+          idx[j] = y->index;
+          port[j] = e[j]->port;
+        }
+        if (bg_grow((void **)&m->bonds, &m->capbonds, m->nbonds + 1, sizeof *m->bonds)) return oom(m);
+        int b = m->nbonds;
+        bg_bond *bd = &m->bonds[b];
+        memset(bd, 0, sizeof *bd);
+        bd->tail = idx[0];
+        bd->head = idx[1];
+        bd->loc = e[0]->loc;
+        bd->loop_var = -1;
+        if (t->label) {
+          bd->label = flat_name(s, t->label);
+          if (!bd->label) return oom(m);
+        }
+        m->nbonds++;
+        if (idx[0] == idx[1]) return bg_error(m, BG_EMODEL, &e[0]->loc, "bond from '%s' to itself", e[0]->ref);
+        for (int j = 0; j < 2; j++) {
+          bg_node_t *nd = &m->nodes[idx[j]];
+          if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) {
+            if (port[j]) return bg_error(m, BG_EMODEL, &e[j]->loc, "junction '%s' has no numbered ports", nd->name);
+            if (bg_grow((void **)&nd->jbonds, &nd->capjb, nd->njb + 1, sizeof(int))) return oom(m);
+            nd->jbonds[nd->njb++] = b;
+            continue;
+          }
+          int p = port[j];
+          if (p > nd->n)
+            return bg_error(m, BG_EMODEL, &e[j]->loc, "%s '%s' has %d port%s, not port %d", bg_ekind_synopsis(nd->kind),
+                            nd->name, nd->n, nd->n == 1 ? "" : "s", p);
+          if (!p) {
+            /* power in: first free port from 1; power out: first free from the last */
+            if (j == 1) {
+              for (int q = 1; q <= nd->n && !p; q++)
+                if (nd->port_bond[q - 1] < 0) p = q;
+            } else {
+              for (int q = nd->n; q >= 1 && !p; q--)
+                if (nd->port_bond[q - 1] < 0) p = q;
+            }
+            if (!p)
+              return bg_error(m, BG_EMODEL, &e[j]->loc, "%s '%s' already has all its %d bond%s", bg_ekind_synopsis(nd->kind),
+                              nd->name, nd->n, nd->n == 1 ? "" : "s");
+          }
+          if (nd->port_bond[p - 1] >= 0)
+            return bg_error(m, BG_EMODEL, &e[j]->loc, "port %d of %s '%s' already has a bond", p, bg_ekind_synopsis(nd->kind),
+                            nd->name);
+          nd->port_bond[p - 1] = b;
+          if (j == 0) bd->tail_port = p;
+          else bd->head_port = p;
+        }
+        if (t->label && (rc = declare(m, s, t->label, BG_SYM_BOND, b, NULL, &t->name_loc))) return rc;
+      }
+    } else if (t->kind == BG_ST_INIT) {
+      bg_sym *y;
+      if (bg_scope_lookup(s, t->name, &y, 0) || y->kind != BG_SYM_NODE)
+        return bg_error(m, BG_ENAME, &t->name_loc, "init of unknown storage element '%s'", t->name);
+      bg_node_t *nd = &m->nodes[y->index];
+      if (nd->kind != BG_E_I && nd->kind != BG_E_C)
+        return bg_error(m, BG_EMODEL, &t->name_loc, "init needs an I or C element; '%s' is a %s", t->name,
+                        bg_ekind_synopsis(nd->kind));
+      nd->init_ax = t->expr;
+      nd->init_scope = s;
+    }
+  }
+  return 0;
+}
+
+int bg_elaborate(bg_model *m) {
+  int rc;
+  if (!m->top) return bg_error(m, BG_ESTATE, NULL, "no model loaded");
+  for (bg_source *s = m->sources; s; s = s->next)
+    if ((rc = do_imports(m, s))) return rc;
+  bg_scope *top = scope_new(m, NULL, "", NULL);
+  if (!top) return oom(m);
+  if ((rc = elab_scope(m, top, m->top->stmts, m->top->nstmts, NULL, NULL))) return rc;
+  /* every element must be connected on all its ports */
+  for (int i = 0; i < m->nnodes; i++) {
+    bg_node_t *nd = &m->nodes[i];
+    if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) {
+      if (nd->njb == 0) return bg_error(m, BG_EMODEL, &nd->loc, "junction '%s' has no bonds", nd->name);
+      continue;
+    }
+    for (int k = 0; k < nd->n; k++)
+      if (nd->port_bond[k] < 0) {
+        if (nd->n == 1) return bg_error(m, BG_EMODEL, &nd->loc, "%s '%s' is not connected: it needs one bond", bg_ekind_synopsis(nd->kind), nd->name);
+        return bg_error(m, BG_EMODEL, &nd->loc, "port %d of %s '%s' is not connected", k + 1, bg_ekind_synopsis(nd->kind), nd->name);
+      }
+  }
+  m->elaborated = 1;
+  return 0;
+}

@@ -1,0 +1,294 @@
+/*
+** bg_int.h -- what the engine's stages share: source locations, the error sink, the AST
+** (parser -> elaborator), the flat bond graph (elaborator -> causality -> equations) and the
+** model object that carries them through the pipeline.  Not part of the public interface.
+*/
+#ifndef BG_INT_H
+#define BG_INT_H
+
+#include "bg.h"
+#include "bg_expr.h"
+#include "bg_mem.h"
+
+#include <stddef.h>
+
+#define BG_INTERNAL
+
+/* ---- errors ----------------------------------------------------------------------------- */
+
+typedef struct {
+  const char *file;   /* owned by the model's source list */
+  int line, col;
+} bg_loc;
+
+/* Set the model's error text "file:line:col: error: ..." (loc may be NULL) and return status. */
+int bg_error(bg_model *m, int status, const bg_loc *loc, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+
+/* ---- AST -------------------------------------------------------------------------------- */
+
+typedef enum { AX_NUM, AX_NAME, AX_CALL, AX_BIN, AX_NEG } bg_ax_kind;
+
+typedef struct bg_ax {
+  bg_ax_kind kind;
+  bg_loc loc;
+  double num;            /* AX_NUM */
+  char *name;            /* AX_NAME, AX_CALL (function name) */
+  int op;                /* AX_BIN: '+', '-', '*', '/', '^', '<', 'l' (<=), '>', 'g' (>=) */
+  struct bg_ax **args;   /* AX_CALL args, AX_BIN/AX_NEG operands */
+  int nargs;
+} bg_ax;
+
+typedef enum {
+  BG_ST_PARAM, BG_ST_INPUT, BG_ST_OUTPUT, BG_ST_INIT, BG_ST_ELEM, BG_ST_BOND, BG_ST_PORT,
+  BG_ST_USE, BG_ST_IMPORT
+} bg_st_kind;
+
+/* Element kinds: name in the text, number of ports (-1: any, -2: matrix size), synopsis. */
+#define BG_ELEM_KINDS(X)                                        \
+  X(SE, "SE", 1, "effort source")                               \
+  X(SF, "SF", 1, "flow source")                                 \
+  X(MSE, "MSE", 1, "modulated effort source")                   \
+  X(MSF, "MSF", 1, "modulated flow source")                     \
+  X(I, "I", 1, "inertia")                                       \
+  X(C, "C", 1, "compliance")                                    \
+  X(R, "R", 1, "resistor")                                      \
+  X(TF, "TF", 2, "transformer")                                 \
+  X(MTF, "MTF", 2, "modulated transformer")                     \
+  X(GY, "GY", 2, "gyrator")                                     \
+  X(MGY, "MGY", 2, "modulated gyrator")                         \
+  X(J0, "0", -1, "0-junction")                                  \
+  X(J1, "1", -1, "1-junction")                                  \
+  X(CF, "CF", -2, "C-field")                                    \
+  X(IF, "IF", -2, "I-field")                                    \
+  X(RF, "RF", -2, "R-field")
+
+typedef enum {
+#define X(id, text, ports, syn) BG_E_##id,
+  BG_ELEM_KINDS(X)
+#undef X
+  BG_E__COUNT
+} bg_ekind;
+
+const char *bg_ekind_text(bg_ekind k);
+const char *bg_ekind_synopsis(bg_ekind k);
+
+typedef struct {
+  char *ref;     /* node reference as written, without the port suffix */
+  int port;      /* explicit port number, 0 = none */
+  bg_loc loc;
+} bg_endpoint;
+
+typedef struct {
+  char *name;
+  bg_ax *value;
+  bg_loc loc;
+} bg_arg;
+
+typedef struct bg_stmt {
+  bg_st_kind kind;
+  bg_loc loc;
+  char *name;          /* declared name, port name, import file, use: instance */
+  bg_loc name_loc;
+  /* param, input, output, init */
+  bg_ax *expr;
+  char *unit;          /* "" when absent */
+  bg_loc unit_loc;
+  /* element */
+  bg_ekind ekind;
+  char law;            /* 0 none, 'm','k','c','r','e','f','K','M','R' */
+  bg_loc law_loc;
+  bg_ax **matrix;      /* rows*cols entries, row-major */
+  int rows, cols;
+  /* bond */
+  char *label;
+  bg_endpoint *ends;
+  int nends;
+  /* port: target node; use: subsystem name */
+  char *target;
+  bg_loc target_loc;
+  bg_arg *args;
+  int nargs;
+} bg_stmt;
+
+typedef struct bg_subsys {
+  char *name;
+  bg_loc loc;
+  bg_stmt *stmts;
+  int nstmts;
+} bg_subsys;
+
+typedef struct bg_source {
+  char *name;        /* path or registered name */
+  char *dir;         /* directory for imports ("" for memory) */
+  char *text;
+  struct bg_source *next;
+  int parsed;
+  bg_stmt *stmts;    /* top-level statements */
+  int nstmts;
+} bg_source;
+
+/* Parse src->text; appends subsystems to m.  Returns status (message in m). */
+int bg_parse_source(bg_model *m, bg_source *src);
+void bg_ax_free(bg_ax *e);
+void bg_stmts_free(bg_stmt *s, int n);
+
+/* ---- flat bond graph ------------------------------------------------------------------------ */
+
+typedef struct bg_scope bg_scope;
+
+typedef enum { BG_SYM_PARAM, BG_SYM_INPUT, BG_SYM_OUTPUT, BG_SYM_NODE, BG_SYM_BOND, BG_SYM_SCOPE } bg_sym_kind;
+
+typedef struct {
+  char *name;           /* local name */
+  bg_sym_kind kind;
+  int index;            /* flat index of the thing */
+  bg_scope *scope;      /* BG_SYM_SCOPE: the instance */
+} bg_sym;
+
+struct bg_scope {
+  char *prefix;         /* "" at top level, "front." inside instance front */
+  bg_scope *parent;
+  bg_subsys *def;       /* NULL at top level */
+  bg_sym *syms;
+  int nsyms, capsyms;
+  bg_scope *next_alloc; /* all scopes of a model, for freeing */
+};
+
+typedef struct {
+  char *name;
+  bg_ax *ax;            /* value expression, evaluated in scope */
+  bg_scope *scope;
+  char *unit;
+  bg_loc loc;
+  double factor, offset;   /* unit conversion: si = value*factor + offset */
+  int overridden;       /* value set by the program */
+  double value;
+  bg_ex ex;             /* DAG expression in PARAM leaves (after compile) */
+  int state;            /* 0 unvisited, 1 in progress, 2 done (evaluation order) */
+} bg_param;
+
+typedef struct {
+  char *name;
+  bg_ax *ax;
+  bg_scope *scope;
+  char *unit;
+  bg_loc loc;
+  double factor, offset;
+  bg_ex ex;
+  int mode;             /* 0 expression, 1 constant, 2 function */
+  double value;
+  double (*fn)(double, void *);
+  void *fn_ud;
+} bg_input;
+
+typedef struct {
+  char *name;
+  bg_ax *ax;
+  bg_scope *scope;
+  char *unit;
+  bg_loc loc;
+  double factor, offset;   /* display = (si - offset) / factor */
+  bg_ex ex;
+} bg_output;
+
+typedef struct {
+  bg_ekind kind;
+  char *name;            /* flattened */
+  bg_loc loc;
+  bg_scope *scope;       /* where its law is resolved */
+  char law;
+  bg_ax *law_ax;
+  bg_ax **matrix;
+  int n;                 /* ports (fields: matrix size) */
+  int *port_bond;        /* per port: bond index, -1 free (elements, fields) */
+  int *jbonds;           /* junctions: attached bonds */
+  int njb, capjb;
+  int state0;            /* first state index, -1 if none */
+  bg_ax *init_ax;        /* init statement, NULL = 0 */
+  bg_scope *init_scope;
+  int derivative;        /* storage in derivative causality */
+  int arbitrary;         /* R given arbitrary causality */
+} bg_node_t;
+
+typedef enum { BG_CAUSE_NONE = 0, BG_CAUSE_TAIL = 1, BG_CAUSE_HEAD = 2 } bg_cause;
+
+typedef struct {
+  int tail, head;        /* node indices: power from tail to head */
+  int tail_port, head_port;  /* 1-based port on a two-port/field, 0 on junctions/one-ports */
+  char *label;
+  bg_loc loc;
+  bg_cause eside;        /* which end sets the effort */
+  int conflict;          /* causal conflict was found at this bond */
+  int loop_var;          /* index of the algebraic unknown on its flow, -1 none */
+} bg_bond;
+
+typedef struct {
+  int kind;              /* 0 conflict at junction, 1 derivative causality, 2 algebraic loop, 3 other */
+  int node;
+  int bond;
+  char *text;
+} bg_problem;
+
+struct bg_model {
+  char errmsg[1024];
+  bg_source *sources;        /* loaded files, first = top */
+  bg_source *top;
+  bg_subsys **subs;
+  int nsubs, capsubs;
+  bg_scope *scopes;          /* all scopes */
+  /* flat graph */
+  bg_node_t *nodes; int nnodes, capnodes;
+  bg_bond *bonds; int nbonds, capbonds;
+  bg_param *params; int nparams, capparams;
+  bg_input *inputs; int ninputs, capinputs;
+  bg_output *outputs; int noutputs, capoutputs;
+  bg_problem *problems; int nproblems, capproblems;
+  int elaborated, causal_done, compiled;
+  /* states */
+  int nx;
+  char **xname;              /* "p_name" / "q_name" (fields: "q_name.k") */
+  int *xnode;                /* owning node */
+  int *xport;                /* field port (1-based) or 0 */
+  /* equations */
+  bg_dag *dag;
+  bg_ex *xdot;               /* nx */
+  bg_ex *yex;                /* noutputs */
+  bg_ex *uex;                /* ninputs: default expressions */
+  bg_ex *x0ex;               /* nx: initial values */
+  bg_ex e_stored, p_diss, p_src;
+  int linear_energy;         /* stored energy has a closed form */
+  int nz;                    /* algebraic unknowns eliminated */
+  /* tapes */
+  bg_tape *t_rhs, *t_out, *t_in, *t_pow, *t_jac, *t_bjac, *t_cjac, *t_djac;
+  int *jac_i, *jac_j; int njac;          /* sparsity of J (row, col) */
+  int *bjac_i, *bjac_j; int nbjac;
+  int *cjac_i, *cjac_j; int ncjac;
+  int *djac_i, *djac_j; int ndjac;
+  double *work; size_t nwork;
+  double *pval;              /* nparams */
+  double *uval;              /* ninputs */
+  double *jbuf;              /* largest jacobian tape output */
+  int njbuf;                 /* capacity of jbuf */
+  struct bg_pending { char *name; double value; } *pending; int npending, cappending;
+};
+
+/* elaborator (bg_graph.c) */
+int bg_elaborate(bg_model *m);
+int bg_scope_lookup(bg_scope *s, const char *name, bg_sym **out, int climb);
+/* causality (bg_causal.c) */
+int bg_causality(bg_model *m);
+/* equations (bg_eqn.c) */
+int bg_equations(bg_model *m);
+int bg_params_evaluate(bg_model *m);
+int bg_jac_entries(bg_model *m, const bg_ex *roots, int nr, bg_op op, int nv, bg_ex **pe, int **pi, int **pj, int *pn);
+/* printers (bg_print.c) */
+const char *bg_leaf_name(void *ud, bg_op op, int index);
+
+/* vector growth helper: ensure *cap >= need for an array of elem-size items */
+int bg_grow(void **arr, int *cap, int need, size_t elem);
+
+#endif

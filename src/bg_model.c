@@ -1,0 +1,586 @@
+/*
+** bg_model.c -- the model object: drives the pipeline and answers the public interface (bg.h).
+**
+** bg_model_compile() runs elaborate -> causality -> equations -> tapes.  After that the model
+** holds: the DAG with one expression per state derivative, output, input default and initial
+** value; tapes for the right-hand side (+ the two power sums and the stored energy), the
+** outputs and the inputs; and, built on first use, tapes for the sparse Jacobians
+** d(xdot)/dx, d(xdot)/du, dy/dx, dy/du.  Parameters and inputs are leaves read from pval[] and
+** uval[], so changing them never recompiles.  Evaluation allocates nothing.
+*/
+#include "bg_int.h"
+#include "bg_solve.h"
+
+#include <math.h>
+#include <stdarg.h>
+#include <stdio.h>
+#include <string.h>
+
+static const char *status_msgs[] = {
+#define X(name, value, msg) msg,
+    BG_STATUS_LIST(X)
+#undef X
+};
+
+const char *bg_status_string(int status) {
+  int i = -status;
+  if (i < 0 || i >= (int)(sizeof status_msgs / sizeof status_msgs[0])) return "unknown status";
+  return status_msgs[i];
+}
+
+int bg_error(bg_model *m, int status, const bg_loc *loc, const char *fmt, ...) {
+  if (!m) return status;
+  char msg[900];
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(msg, sizeof msg, fmt, ap);
+  va_end(ap);
+  if (loc && loc->file) snprintf(m->errmsg, sizeof m->errmsg, "%s:%d:%d: error: %s", loc->file, loc->line, loc->col, msg);
+  else snprintf(m->errmsg, sizeof m->errmsg, "error: %s", msg);
+  return status;
+}
+
+bg_model *bg_model_new(void) { return bg_calloc(1, sizeof(bg_model)); }
+
+const char *bg_model_errmsg(const bg_model *m) { return m ? m->errmsg : "out of memory"; }
+
+void bg_model_free(bg_model **mp) {
+  if (!mp || !*mp) return;
+  bg_model *m = *mp;
+  for (bg_source *s = m->sources, *n; s; s = n) {
+    n = s->next;
+    bg_stmts_free(s->stmts, s->nstmts);
+    bg_free(s->name);
+    bg_free(s->dir);
+    bg_free(s->text);
+    bg_free(s);
+  }
+  for (int i = 0; i < m->nsubs; i++) {
+    bg_stmts_free(m->subs[i]->stmts, m->subs[i]->nstmts);
+    bg_free(m->subs[i]->name);
+    bg_free(m->subs[i]);
+  }
+  bg_free(m->subs);
+  for (bg_scope *s = m->scopes, *n; s; s = n) {
+    n = s->next_alloc;
+    for (int i = 0; i < s->nsyms; i++) bg_free(s->syms[i].name);
+    bg_free(s->syms);
+    bg_free(s->prefix);
+    bg_free(s);
+  }
+  for (int i = 0; i < m->nnodes; i++) {
+    bg_free(m->nodes[i].name);
+    bg_free(m->nodes[i].port_bond);
+    bg_free(m->nodes[i].jbonds);
+  }
+  bg_free(m->nodes);
+  for (int i = 0; i < m->nbonds; i++) bg_free(m->bonds[i].label);
+  bg_free(m->bonds);
+  for (int i = 0; i < m->nparams; i++) bg_free(m->params[i].name);
+  bg_free(m->params);
+  for (int i = 0; i < m->ninputs; i++) bg_free(m->inputs[i].name);
+  bg_free(m->inputs);
+  for (int i = 0; i < m->noutputs; i++) bg_free(m->outputs[i].name);
+  bg_free(m->outputs);
+  for (int i = 0; i < m->nproblems; i++) bg_free(m->problems[i].text);
+  bg_free(m->problems);
+  for (int i = 0; i < m->nx; i++) bg_free(m->xname[i]);
+  bg_free(m->xname);
+  bg_free(m->xnode);
+  bg_free(m->xport);
+  bg_dag_free(m->dag);
+  bg_free(m->xdot);
+  bg_free(m->yex);
+  bg_free(m->uex);
+  bg_free(m->x0ex);
+  bg_tape *tapes[] = {m->t_rhs, m->t_out, m->t_in, m->t_pow, m->t_jac, m->t_bjac, m->t_cjac, m->t_djac};
+  for (size_t i = 0; i < sizeof tapes / sizeof tapes[0]; i++) bg_tape_free(tapes[i]);
+  int *idx[] = {m->jac_i, m->jac_j, m->bjac_i, m->bjac_j, m->cjac_i, m->cjac_j, m->djac_i, m->djac_j};
+  for (size_t i = 0; i < sizeof idx / sizeof idx[0]; i++) bg_free(idx[i]);
+  bg_free(m->work);
+  bg_free(m->pval);
+  bg_free(m->uval);
+  bg_free(m->jbuf);
+  for (int i = 0; i < m->npending; i++) bg_free(m->pending[i].name);
+  bg_free(m->pending);
+  bg_free(m);
+  *mp = NULL;
+}
+
+BG_INTERNAL int bg_add_source(bg_model *m, const char *name, const char *dir, char *text, bg_source **out);
+
+static int load(bg_model *m, const char *name, const char *dir, char *text, int top) {
+  if (m->elaborated) {
+    bg_free(text);
+    return bg_error(m, BG_ESTATE, NULL, "the model is already compiled");
+  }
+  bg_source *s;
+  int rc = bg_add_source(m, name, dir, text, &s);
+  if (rc) return rc;
+  if (top) {
+    if (m->top) return bg_error(m, BG_ESTATE, NULL, "a top-level model is already loaded ('%s')", m->top->name);
+    m->top = s;
+  }
+  return bg_parse_source(m, s);
+}
+
+int bg_model_load_file(bg_model *m, const char *path) {
+  if (!m || !path) return BG_EARG;
+  FILE *f = fopen(path, "rb");
+  if (!f) return bg_error(m, BG_EIO, NULL, "cannot open '%s'", path);
+  size_t cap = 8192, n = 0;
+  char *buf = bg_malloc(cap);
+  while (buf) {
+    n += fread(buf + n, 1, cap - n - 1, f);
+    if (n + 1 < cap) break;
+    cap *= 2;
+    char *nb = bg_realloc(buf, cap);
+    if (!nb) {
+      bg_free(buf);
+      buf = NULL;
+    } else buf = nb;
+  }
+  int err = ferror(f);
+  fclose(f);
+  if (!buf) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  if (err) {
+    bg_free(buf);
+    return bg_error(m, BG_EIO, NULL, "cannot read '%s'", path);
+  }
+  buf[n] = 0;
+  if (memchr(buf, 0, n)) {
+    bg_free(buf);
+    return bg_error(m, BG_ESYNTAX, NULL, "'%s' is not a text file (it contains NUL bytes)", path);
+  }
+  char dir[4096];
+  snprintf(dir, sizeof dir, "%s", path);
+  char *slash = strrchr(dir, '/');
+  if (slash) *slash = 0;
+  else snprintf(dir, sizeof dir, ".");
+  return load(m, path, dir, buf, m->top == NULL);
+}
+
+int bg_model_load_string(bg_model *m, const char *name, const char *text, int top) {
+  if (!m || !name || !text) return BG_EARG;
+  char *t = bg_strdup(text);
+  if (!t) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  return load(m, name, "", t, top);
+}
+
+/* ---- compile ------------------------------------------------------------------------------ */
+
+static bg_tape *tape_of(bg_model *m, const bg_ex *roots, int n) {
+  bg_tape *t = bg_tape_compile(m->dag, roots, n);
+  if (t && bg_tape_work_size(t) > m->nwork) {
+    double *w = bg_realloc(m->work, bg_tape_work_size(t) * sizeof(double));
+    if (!w) {
+      bg_tape_free(t);
+      return NULL;
+    }
+    m->work = w;
+    m->nwork = bg_tape_work_size(t);
+  }
+  return t;
+}
+
+int bg_model_compile(bg_model *m) {
+  if (!m) return BG_EARG;
+  if (m->compiled) return 0;
+  if (!m->top) return bg_error(m, BG_ESTATE, NULL, "no model loaded");
+  int rc;
+  if (!m->elaborated && (rc = bg_elaborate(m))) return rc;
+  /* values given with bg_model_set before elaboration */
+  for (int i = 0; i < m->npending; i++) {
+    int k = bg_model_param_index(m, m->pending[i].name);
+    if (k < 0) return bg_error(m, BG_ENAME, NULL, "no parameter '%s' in the model", m->pending[i].name);
+    m->params[k].overridden = 1;
+    m->params[k].value = m->pending[i].value;
+  }
+  if ((rc = bg_params_evaluate(m))) return rc;
+  if (!m->causal_done && (rc = bg_causality(m))) return rc;
+  if ((rc = bg_equations(m))) return rc;
+  m->pval = bg_calloc((size_t)m->nparams + 1, sizeof(double));
+  m->uval = bg_calloc((size_t)m->ninputs + 1, sizeof(double));
+  if (!m->pval || !m->uval) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  for (int i = 0; i < m->nparams; i++) m->pval[i] = m->params[i].value;
+  m->t_rhs = tape_of(m, m->xdot, m->nx);
+  bg_ex pw[3] = {m->e_stored, m->p_diss, m->p_src};
+  m->t_pow = tape_of(m, pw, 3);
+  m->t_out = tape_of(m, m->yex, m->noutputs);
+  m->t_in = tape_of(m, m->uex, m->ninputs);
+  if (!m->t_rhs || !m->t_pow || !m->t_out || !m->t_in) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  m->compiled = 1;
+  return 0;
+}
+
+/* ---- tables --------------------------------------------------------------------------------- */
+
+int bg_model_nstates(const bg_model *m) { return m ? m->nx : 0; }
+const char *bg_model_state_name(const bg_model *m, int i) { return m && i >= 0 && i < m->nx ? m->xname[i] : NULL; }
+int bg_model_state_index(const bg_model *m, const char *name) {
+  for (int i = 0; m && name && i < m->nx; i++)
+    if (strcmp(m->xname[i], name) == 0) return i;
+  return -1;
+}
+int bg_model_nparams(const bg_model *m) { return m ? m->nparams : 0; }
+const char *bg_model_param_name(const bg_model *m, int i) { return m && i >= 0 && i < m->nparams ? m->params[i].name : NULL; }
+int bg_model_param_index(const bg_model *m, const char *name) {
+  for (int i = 0; m && name && i < m->nparams; i++)
+    if (strcmp(m->params[i].name, name) == 0) return i;
+  return -1;
+}
+double bg_model_param_value(const bg_model *m, int i) {
+  return m && i >= 0 && i < m->nparams ? m->params[i].value : NAN;
+}
+
+int bg_model_set_param(bg_model *m, int i, double value) {
+  if (!m || i < 0 || i >= m->nparams) return BG_EARG;
+  if (!isfinite(value)) return bg_error(m, BG_EVALUE, NULL, "parameter '%s' must be a finite number", m->params[i].name);
+  m->params[i].overridden = 1;
+  m->params[i].value = value;
+  return bg_params_evaluate(m);
+}
+
+int bg_model_set(bg_model *m, const char *name, double value) {
+  if (!m || !name) return BG_EARG;
+  if (m->elaborated) {
+    int i = bg_model_param_index(m, name);
+    if (i < 0) return bg_error(m, BG_ENAME, NULL, "no parameter '%s' in the model", name);
+    return bg_model_set_param(m, i, value);
+  }
+  if (bg_grow((void **)&m->pending, &m->cappending, m->npending + 1, sizeof *m->pending))
+    return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  m->pending[m->npending].name = bg_strdup(name);
+  if (!m->pending[m->npending].name) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  m->pending[m->npending++].value = value;
+  return 0;
+}
+
+int bg_model_ninputs(const bg_model *m) { return m ? m->ninputs : 0; }
+const char *bg_model_input_name(const bg_model *m, int i) { return m && i >= 0 && i < m->ninputs ? m->inputs[i].name : NULL; }
+int bg_model_input_index(const bg_model *m, const char *name) {
+  for (int i = 0; m && name && i < m->ninputs; i++)
+    if (strcmp(m->inputs[i].name, name) == 0) return i;
+  return -1;
+}
+int bg_model_set_input_value(bg_model *m, int i, double value) {
+  if (!m || i < 0 || i >= m->ninputs) return BG_EARG;
+  m->inputs[i].mode = 1;
+  m->inputs[i].value = value;
+  return 0;
+}
+int bg_model_set_input_fn(bg_model *m, int i, double (*fn)(double, void *), void *ud) {
+  if (!m || i < 0 || i >= m->ninputs) return BG_EARG;
+  m->inputs[i].mode = fn ? 2 : 0;
+  m->inputs[i].fn = fn;
+  m->inputs[i].fn_ud = ud;
+  return 0;
+}
+int bg_model_noutputs(const bg_model *m) { return m ? m->noutputs : 0; }
+const char *bg_model_output_name(const bg_model *m, int i) { return m && i >= 0 && i < m->noutputs ? m->outputs[i].name : NULL; }
+const char *bg_model_output_unit(const bg_model *m, int i) { return m && i >= 0 && i < m->noutputs ? m->outputs[i].unit : NULL; }
+int bg_model_output_index(const bg_model *m, const char *name) {
+  for (int i = 0; m && name && i < m->noutputs; i++)
+    if (strcmp(m->outputs[i].name, name) == 0) return i;
+  return -1;
+}
+
+/* ---- evaluation ------------------------------------------------------------------------------ */
+
+static int ready(bg_model *m) {
+  if (!m) return BG_EARG;
+  if (!m->compiled) return bg_error(m, BG_ESTATE, NULL, "the model is not compiled");
+  return 0;
+}
+
+static void inputs_at(bg_model *m, double t) {
+  if (m->ninputs == 0) return;
+  bg_tape_eval(m->t_in, t, NULL, m->pval, NULL, m->work, m->uval);
+  for (int i = 0; i < m->ninputs; i++) {
+    bg_input *u = &m->inputs[i];
+    if (u->mode == 1) m->uval[i] = u->value;
+    else if (u->mode == 2) m->uval[i] = u->fn(t, u->fn_ud);
+  }
+}
+
+int bg_model_rhs(bg_model *m, double t, const double *x, double *xdot) {
+  int rc = ready(m);
+  if (rc) return rc;
+  inputs_at(m, t);
+  bg_tape_eval(m->t_rhs, t, x, m->pval, m->uval, m->work, xdot);
+  return 0;
+}
+
+int bg_model_outputs(bg_model *m, double t, const double *x, double *y) {
+  int rc = ready(m);
+  if (rc) return rc;
+  inputs_at(m, t);
+  bg_tape_eval(m->t_out, t, x, m->pval, m->uval, m->work, y);
+  return 0;
+}
+
+int bg_model_initial_state(const bg_model *m, double *x) {
+  if (!m || !m->compiled) return BG_ESTATE;
+  for (int k = 0; k < m->nx; k++) x[k] = bg_dag_eval(m->dag, m->x0ex[k], 0, NULL, m->pval, NULL, NULL);
+  return 0;
+}
+
+int bg_model_energy(bg_model *m, double t, const double *x, double *stored, double *pd, double *ps) {
+  int rc = ready(m);
+  if (rc) return rc;
+  double v[3];
+  inputs_at(m, t);
+  bg_tape_eval(m->t_pow, t, x, m->pval, m->uval, m->work, v);
+  if (stored) *stored = m->linear_energy ? v[0] : NAN;
+  if (pd) *pd = v[1];
+  if (ps) *ps = v[2];
+  return 0;
+}
+
+/* The non-zero entries of the Jacobian of roots[0..nr) with respect to the leaves (op, 0..nv),
+** with their (row, col); the caller frees the three arrays. */
+int bg_jac_entries(bg_model *m, const bg_ex *roots, int nr, bg_op op, int nv, bg_ex **pe, int **pi, int **pj, int *pn) {
+  int cap = 0, n = 0, capi = 0, capj = 0;
+  bg_ex *ent = NULL;
+  int *ri = NULL, *rj = NULL;
+  for (int j = 0; j < nv; j++) {
+    for (int i = 0; i < nr; i++) {
+      if (!bg_dag_depends(m->dag, roots[i], op, j)) continue;
+      bg_ex dv = bg_dag_diff(m->dag, roots[i], op, j);
+      double c;
+      if (bg_dag_is_const(m->dag, dv, &c) && c == 0) continue;
+      if (bg_grow((void **)&ent, &cap, n + 1, sizeof *ent) || bg_grow((void **)&ri, &capi, n + 1, sizeof *ri) ||
+          bg_grow((void **)&rj, &capj, n + 1, sizeof *rj))
+        goto oom;
+      ent[n] = dv;
+      ri[n] = i;
+      rj[n] = j;
+      n++;
+    }
+  }
+  if (bg_dag_failed(m->dag)) goto oom;
+  *pe = ent;
+  *pi = ri;
+  *pj = rj;
+  *pn = n;
+  return 0;
+oom:
+  bg_free(ent);
+  bg_free(ri);
+  bg_free(rj);
+  return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+}
+
+/* Sparse symbolic Jacobian as a tape of its non-zero entries. */
+static int build_jac(bg_model *m, const bg_ex *roots, int nr, bg_op op, int nv, bg_tape **tp, int **pi, int **pj,
+                     int *pn) {
+  bg_ex *ent;
+  int rc = bg_jac_entries(m, roots, nr, op, nv, &ent, pi, pj, pn);
+  if (rc) return rc;
+  *tp = tape_of(m, ent, *pn);
+  bg_free(ent);
+  size_t need = (size_t)*pn + 1;
+  if (*tp && (!m->jbuf || need > (size_t)m->njbuf)) {
+    double *b = bg_realloc(m->jbuf, need * sizeof(double));
+    if (b) {
+      m->jbuf = b;
+      m->njbuf = (int)need;
+    } else {
+      bg_tape_free(*tp);
+      *tp = NULL;
+    }
+  }
+  if (!*tp) {
+    bg_free(*pi);
+    bg_free(*pj);
+    *pi = *pj = NULL;
+    return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  }
+  return 0;
+}
+
+static int scatter(bg_model *m, bg_tape *t, const int *ri, const int *rj, int n, int rows, int cols, double time,
+                   const double *x, double *M) {
+  memset(M, 0, (size_t)rows * (size_t)cols * sizeof(double));
+  bg_tape_eval(t, time, x, m->pval, m->uval, m->work, m->jbuf);
+  for (int k = 0; k < n; k++) M[ri[k] + (size_t)rj[k] * (size_t)rows] = m->jbuf[k];
+  return 0;
+}
+
+int bg_model_jacobian(bg_model *m, double t, const double *x, double *J) {
+  int rc = ready(m);
+  if (rc) return rc;
+  if (!m->t_jac && (rc = build_jac(m, m->xdot, m->nx, BG_OP_STATE, m->nx, &m->t_jac, &m->jac_i, &m->jac_j, &m->njac)))
+    return rc;
+  inputs_at(m, t);
+  return scatter(m, m->t_jac, m->jac_i, m->jac_j, m->njac, m->nx, m->nx, t, x, J);
+}
+
+int bg_model_input_jacobian(bg_model *m, double t, const double *x, double *B) {
+  int rc = ready(m);
+  if (rc) return rc;
+  if (!m->t_bjac && (rc = build_jac(m, m->xdot, m->nx, BG_OP_INPUT, m->ninputs, &m->t_bjac, &m->bjac_i, &m->bjac_j, &m->nbjac)))
+    return rc;
+  inputs_at(m, t);
+  return scatter(m, m->t_bjac, m->bjac_i, m->bjac_j, m->nbjac, m->nx, m->ninputs, t, x, B);
+}
+
+int bg_model_output_jacobian(bg_model *m, double t, const double *x, double *C, double *D) {
+  int rc = ready(m);
+  if (rc) return rc;
+  if (!m->t_cjac && (rc = build_jac(m, m->yex, m->noutputs, BG_OP_STATE, m->nx, &m->t_cjac, &m->cjac_i, &m->cjac_j, &m->ncjac)))
+    return rc;
+  if (!m->t_djac && (rc = build_jac(m, m->yex, m->noutputs, BG_OP_INPUT, m->ninputs, &m->t_djac, &m->djac_i, &m->djac_j, &m->ndjac)))
+    return rc;
+  inputs_at(m, t);
+  if (C) scatter(m, m->t_cjac, m->cjac_i, m->cjac_j, m->ncjac, m->noutputs, m->nx, t, x, C);
+  if (D) scatter(m, m->t_djac, m->djac_i, m->djac_j, m->ndjac, m->noutputs, m->ninputs, t, x, D);
+  return 0;
+}
+
+/* ---- solving ----------------------------------------------------------------------------------- */
+
+typedef struct {
+  bg_model *m;
+  int energy;          /* two extra states: source work, dissipated work */
+  double *J;           /* nx*nx scratch */
+  double *y;
+  bg_sim_fn fn;
+  void *ud;
+} sim_ctx;
+
+static int ode_rhs(double t, const double *x, double *xdot, void *ud) {
+  sim_ctx *c = ud;
+  bg_model *m = c->m;
+  inputs_at(m, t);
+  bg_tape_eval(m->t_rhs, t, x, m->pval, m->uval, m->work, xdot);
+  if (c->energy) {
+    double v[3];
+    bg_tape_eval(m->t_pow, t, x, m->pval, m->uval, m->work, v);
+    xdot[m->nx] = v[2];
+    xdot[m->nx + 1] = v[1];
+  }
+  for (int i = 0; i < m->nx; i++)
+    if (!isfinite(xdot[i])) return 1;   /* recoverable: the solver retries with a smaller step */
+  return 0;
+}
+
+static int ode_jac(double t, const double *x, double *J, void *ud) {
+  sim_ctx *c = ud;
+  bg_model *m = c->m;
+  int n = m->nx, N = n + (c->energy ? 2 : 0);
+  inputs_at(m, t);
+  if (!c->energy) return scatter(m, m->t_jac, m->jac_i, m->jac_j, m->njac, n, n, t, x, J);
+  scatter(m, m->t_jac, m->jac_i, m->jac_j, m->njac, n, n, t, x, c->J);
+  memset(J, 0, (size_t)N * (size_t)N * sizeof(double));
+  for (int j = 0; j < n; j++)
+    for (int i = 0; i < n; i++) J[i + (size_t)j * N] = c->J[i + (size_t)j * n];
+  /* the work states' rows: central differences of the power sums (two rows only) */
+  double v0[3], v1[3];
+  double *xp = c->J;   /* reuse as scratch after copying */
+  memcpy(xp, x, (size_t)n * sizeof(double));
+  for (int j = 0; j < n; j++) {
+    double h = 1e-7 * (fabs(x[j]) + 1e-3);
+    xp[j] = x[j] + h;
+    bg_tape_eval(m->t_pow, t, xp, m->pval, m->uval, m->work, v1);
+    xp[j] = x[j] - h;
+    bg_tape_eval(m->t_pow, t, xp, m->pval, m->uval, m->work, v0);
+    xp[j] = x[j];
+    J[n + (size_t)j * N] = (v1[2] - v0[2]) / (2 * h);
+    J[n + 1 + (size_t)j * N] = (v1[1] - v0[1]) / (2 * h);
+  }
+  return 0;
+}
+
+static int sim_out(double t, const double *x, void *ud) {
+  sim_ctx *c = ud;
+  if (!c->fn) return 0;
+  bg_model *m = c->m;
+  if (c->y) {
+    inputs_at(m, t);
+    bg_tape_eval(m->t_out, t, x, m->pval, m->uval, m->work, c->y);
+  }
+  return c->fn(t, x, c->y, c->ud);
+}
+
+int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, double *x, double t_end, double dt_out,
+                      bg_sim_fn fn, void *ud, double energy[3]) {
+  int rc = ready(m);
+  if (rc) return rc;
+  if (!(t_end >= t0)) return bg_error(m, BG_EARG, NULL, "the end time must not be before the start time");
+  if (!m->t_jac && (rc = build_jac(m, m->xdot, m->nx, BG_OP_STATE, m->nx, &m->t_jac, &m->jac_i, &m->jac_j, &m->njac)))
+    return rc;
+  sim_ctx c = {m, energy != NULL, NULL, NULL, fn, ud};
+  int N = m->nx + (energy ? 2 : 0);
+  double *xx = bg_malloc(((size_t)N + 1) * sizeof(double));
+  c.J = bg_malloc(((size_t)m->nx * (size_t)m->nx + (size_t)m->nx + 1) * sizeof(double));
+  c.y = bg_malloc(((size_t)m->noutputs + 1) * sizeof(double));
+  if (!xx || !c.J || !c.y) {
+    bg_free(xx); bg_free(c.J); bg_free(c.y);
+    return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  }
+  memcpy(xx, x, (size_t)m->nx * sizeof(double));
+  double e0 = 0;
+  if (energy) {
+    xx[m->nx] = xx[m->nx + 1] = 0;
+    bg_model_energy(m, t0, x, &e0, NULL, NULL);
+  }
+  bg_ode ode = {N, ode_rhs, ode_jac, &c, (const char *const *)m->xname};
+  bg_solver_opts so = {0};
+  if (opts) {
+    so.rtol = opts->rtol;
+    so.atol = opts->atol;
+    so.h_max = opts->h_max;
+    so.max_steps = opts->max_steps;
+  }
+  char err[600];
+  err[0] = 0;
+  rc = bg_ode_simulate(&ode, &so, t0, xx, t_end, dt_out, sim_out, &c, NULL, err, sizeof err);
+  if (rc == 0) {
+    memcpy(x, xx, (size_t)m->nx * sizeof(double));
+    if (energy) {
+      double e1 = 0;
+      bg_model_energy(m, t_end, x, &e1, NULL, NULL);
+      energy[0] = xx[m->nx];
+      energy[1] = xx[m->nx + 1];
+      energy[2] = e1 - e0 - energy[0] + energy[1];
+    }
+  } else if (rc > 0) {
+    rc = 0;   /* stopped by the callback */
+  } else {
+    rc = bg_error(m, BG_ESOLVER, NULL, "%s", err[0] ? err : "the integrator failed");
+  }
+  bg_free(xx);
+  bg_free(c.J);
+  bg_free(c.y);
+  return rc;
+}
+
+int bg_model_equilibrium(bg_model *m, double t, double *x) {
+  int rc = ready(m);
+  if (rc) return rc;
+  if (!m->t_jac && (rc = build_jac(m, m->xdot, m->nx, BG_OP_STATE, m->nx, &m->t_jac, &m->jac_i, &m->jac_j, &m->njac)))
+    return rc;
+  sim_ctx c = {m, 0, NULL, NULL, NULL, NULL};
+  bg_ode ode = {m->nx, ode_rhs, ode_jac, &c, (const char *const *)m->xname};
+  char err[600];
+  err[0] = 0;
+  rc = bg_ode_equilibrium(&ode, t, x, 1e-9, err, sizeof err);
+  if (rc) return bg_error(m, BG_ESOLVER, NULL, "%s", err[0] ? err : "no equilibrium found");
+  return 0;
+}
+
+int bg_model_modes(bg_model *m, double t, const double *x, double *re, double *im, double *vr) {
+  int rc = ready(m);
+  if (rc) return rc;
+  int n = m->nx;
+  double *J = bg_malloc(((size_t)n * (size_t)n + 1) * sizeof(double));
+  if (!J) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  rc = bg_model_jacobian(m, t, x, J);
+  if (!rc) {
+    char err[300];
+    if (bg_eigen(n, J, re, im, vr, err, sizeof err)) rc = bg_error(m, BG_ESOLVER, NULL, "%s", err);
+  }
+  bg_free(J);
+  return rc;
+}

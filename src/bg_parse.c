@@ -1,0 +1,632 @@
+/*
+** bg_parse.c -- the parser: tokens -> statements (bg_stmt) and subsystem definitions.
+**
+** Recursive descent, one function per grammar rule (each opens with its rule).  A source's
+** top-level statements are kept on the source; `subsystem ... end` blocks are registered on
+** the model by name.  Expressions become small trees (bg_ax) that the elaborator resolves in
+** their scope later.  The first error stops the parse with "file:line:col: error: ...".
+*/
+#include "bg_lex.h"
+
+#include <stdarg.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+typedef struct {
+  bg_model *m;
+  bg_lexer lx;
+  bg_source *src;
+  int status;
+} bg_parser;
+
+#define TOK (P->lx.tok)
+
+static int perr(bg_parser *P, const bg_loc *loc, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 3, 4)))
+#endif
+    ;
+
+static int perr(bg_parser *P, const bg_loc *loc, const char *fmt, ...) {
+  char buf[700];
+  va_list ap;
+  va_start(ap, fmt);
+  vsnprintf(buf, sizeof buf, fmt, ap);
+  va_end(ap);
+  if (P->status == 0) P->status = bg_error(P->m, BG_ESYNTAX, loc, "%s", buf);
+  return P->status;
+}
+
+/* "near 'token'" text of the current token */
+static const char *near(bg_parser *P, char *buf, size_t n) {
+  switch (TOK.kind) {
+    case TK_EOF: snprintf(buf, n, "end of file"); break;
+    case TK_NEWLINE: snprintf(buf, n, "end of line"); break;
+    default: snprintf(buf, n, "'%.*s'", TOK.len > 40 ? 40 : TOK.len, TOK.start); break;
+  }
+  return buf;
+}
+
+static int is_op(bg_parser *P, int c) { return TOK.kind == TK_OP && TOK.op == c; }
+
+static int expect_op(bg_parser *P, int c, const char *what) {
+  char nb[64];
+  if (!is_op(P, c)) return perr(P, &TOK.loc, "expected '%c' %s near %s", c, what, near(P, nb, sizeof nb));
+  bg_lex_next(&P->lx);
+  return 0;
+}
+
+static char *tok_str(bg_parser *P) {
+  char *s = bg_strndup(TOK.start, (size_t)TOK.len);
+  if (!s && P->status == 0) P->status = bg_error(P->m, BG_ENOMEM, NULL, "out of memory");
+  return s;
+}
+
+static int need_name(bg_parser *P, const char *what, char **out, bg_loc *loc) {
+  char nb[64];
+  if (TOK.kind != TK_NAME) return perr(P, &TOK.loc, "expected %s near %s", what, near(P, nb, sizeof nb));
+  if (loc) *loc = TOK.loc;
+  *out = tok_str(P);
+  if (!*out) return P->status;
+  bg_lex_next(&P->lx);
+  return 0;
+}
+
+static int end_of_stmt(bg_parser *P) {
+  char nb[64];
+  if (TOK.kind == TK_NEWLINE) {
+    bg_lex_next(&P->lx);
+    return 0;
+  }
+  if (TOK.kind == TK_EOF) return 0;
+  return perr(P, &TOK.loc, "unexpected %s at the end of the statement", near(P, nb, sizeof nb));
+}
+
+/* ---- expressions ------------------------------------------------------------------------- */
+
+void bg_ax_free(bg_ax *e) {
+  if (!e) return;
+  for (int i = 0; i < e->nargs; i++) bg_ax_free(e->args[i]);
+  bg_free(e->args);
+  bg_free(e->name);
+  bg_free(e);
+}
+
+static bg_ax *ax_new(bg_parser *P, bg_ax_kind k, bg_loc loc, int nargs) {
+  bg_ax *e = bg_calloc(1, sizeof *e);
+  if (!e) goto oom;
+  e->kind = k;
+  e->loc = loc;
+  e->nargs = nargs;
+  if (nargs) {
+    e->args = bg_calloc((size_t)nargs, sizeof *e->args);
+    if (!e->args) {
+      bg_free(e);
+      goto oom;
+    }
+  }
+  return e;
+oom:
+  if (P->status == 0) P->status = bg_error(P->m, BG_ENOMEM, NULL, "out of memory");
+  return NULL;
+}
+
+static bg_ax *expr(bg_parser *P);
+
+/* primary := NUMBER | NAME | NAME '(' [expr {',' expr}] ')' | '(' expr ')' */
+static bg_ax *primary(bg_parser *P) {
+  char nb[64];
+  bg_loc loc = TOK.loc;
+  if (TOK.kind == TK_NUMBER) {
+    bg_ax *e = ax_new(P, AX_NUM, loc, 0);
+    if (e) e->num = TOK.num;
+    bg_lex_next(&P->lx);
+    return e;
+  }
+  if (TOK.kind == TK_NAME) {
+    char *name = tok_str(P);
+    if (!name) return NULL;
+    bg_lex_next(&P->lx);
+    if (!is_op(P, '(')) {
+      bg_ax *e = ax_new(P, AX_NAME, loc, 0);
+      if (!e) { bg_free(name); return NULL; }
+      e->name = name;
+      return e;
+    }
+    bg_lex_next(&P->lx);
+    bg_ax *args[8];
+    int n = 0;
+    if (!is_op(P, ')')) {
+      for (;;) {
+        if (n == 8) {
+          perr(P, &TOK.loc, "too many arguments to '%s'", name);
+          break;
+        }
+        args[n] = expr(P);
+        if (!args[n]) break;
+        n++;
+        if (is_op(P, ',')) { bg_lex_next(&P->lx); continue; }
+        break;
+      }
+    }
+    bg_ax *e = NULL;
+    if (P->status == 0 && expect_op(P, ')', "to close the argument list") == 0) e = ax_new(P, AX_CALL, loc, n);
+    if (!e) {
+      for (int i = 0; i < n; i++) bg_ax_free(args[i]);
+      bg_free(name);
+      return NULL;
+    }
+    e->name = name;
+    memcpy(e->args, args, (size_t)n * sizeof *args);
+    return e;
+  }
+  if (is_op(P, '(')) {
+    bg_lex_next(&P->lx);
+    bg_ax *e = expr(P);
+    if (!e) return NULL;
+    if (expect_op(P, ')', "to close '('")) { bg_ax_free(e); return NULL; }
+    return e;
+  }
+  if (TOK.kind == TK_ERROR) perr(P, &loc, "malformed token %s", near(P, nb, sizeof nb));
+  else perr(P, &loc, "expected an expression near %s", near(P, nb, sizeof nb));
+  return NULL;
+}
+
+static bg_ax *binary(bg_parser *P, int op, bg_loc loc, bg_ax *a, bg_ax *b) {
+  if (!a || !b) { bg_ax_free(a); bg_ax_free(b); return NULL; }
+  bg_ax *e = ax_new(P, AX_BIN, loc, 2);
+  if (!e) { bg_ax_free(a); bg_ax_free(b); return NULL; }
+  e->op = op;
+  e->args[0] = a;
+  e->args[1] = b;
+  return e;
+}
+
+static bg_ax *unary(bg_parser *P);
+
+/* power := primary ['^' unary]     (right associative, binds tighter than unary minus) */
+static bg_ax *power(bg_parser *P) {
+  bg_ax *a = primary(P);
+  if (a && is_op(P, '^')) {
+    bg_loc loc = TOK.loc;
+    bg_lex_next(&P->lx);
+    return binary(P, '^', loc, a, unary(P));
+  }
+  return a;
+}
+
+/* unary := ['-' | '+'] unary | power */
+static bg_ax *unary(bg_parser *P) {
+  if (is_op(P, '-') || is_op(P, '+')) {
+    int neg = TOK.op == '-';
+    bg_loc loc = TOK.loc;
+    bg_lex_next(&P->lx);
+    bg_ax *a = unary(P);
+    if (!a || !neg) return a;
+    bg_ax *e = ax_new(P, AX_NEG, loc, 1);
+    if (!e) { bg_ax_free(a); return NULL; }
+    e->args[0] = a;
+    return e;
+  }
+  return power(P);
+}
+
+/* term := unary {('*' | '/') unary} */
+static bg_ax *term(bg_parser *P) {
+  bg_ax *a = unary(P);
+  while (a && (is_op(P, '*') || is_op(P, '/'))) {
+    int op = TOK.op;
+    bg_loc loc = TOK.loc;
+    bg_lex_next(&P->lx);
+    a = binary(P, op, loc, a, unary(P));
+  }
+  return a;
+}
+
+/* sum := term {('+' | '-') term} */
+static bg_ax *sum(bg_parser *P) {
+  bg_ax *a = term(P);
+  while (a && (is_op(P, '+') || is_op(P, '-'))) {
+    int op = TOK.op;
+    bg_loc loc = TOK.loc;
+    bg_lex_next(&P->lx);
+    a = binary(P, op, loc, a, term(P));
+  }
+  return a;
+}
+
+/* expr := sum [('<' | '<=' | '>' | '>=') sum] */
+static bg_ax *expr(bg_parser *P) {
+  bg_ax *a = sum(P);
+  if (a && (is_op(P, '<') || is_op(P, '>') || is_op(P, 'l') || is_op(P, 'g'))) {
+    int op = TOK.op;
+    bg_loc loc = TOK.loc;
+    bg_lex_next(&P->lx);
+    a = binary(P, op, loc, a, sum(P));
+  }
+  return a;
+}
+
+/* ---- statements --------------------------------------------------------------------------- */
+
+typedef struct {
+  bg_stmt *v;
+  int n, cap;
+} stmt_vec;
+
+static bg_stmt *push_stmt(bg_parser *P, stmt_vec *sv) {
+  if (bg_grow((void **)&sv->v, &sv->cap, sv->n + 1, sizeof *sv->v)) {
+    if (P->status == 0) P->status = bg_error(P->m, BG_ENOMEM, NULL, "out of memory");
+    return NULL;
+  }
+  bg_stmt *s = &sv->v[sv->n++];
+  memset(s, 0, sizeof *s);
+  s->loc = TOK.loc;
+  return s;
+}
+
+void bg_stmts_free(bg_stmt *s, int n) {
+  for (int i = 0; i < n; i++) {
+    bg_stmt *t = &s[i];
+    bg_free(t->name);
+    bg_ax_free(t->expr);
+    bg_free(t->unit);
+    for (int k = 0; k < t->rows * t->cols; k++) bg_ax_free(t->matrix[k]);
+    bg_free(t->matrix);
+    bg_free(t->label);
+    for (int k = 0; k < t->nends; k++) bg_free(t->ends[k].ref);
+    bg_free(t->ends);
+    bg_free(t->target);
+    for (int k = 0; k < t->nargs; k++) {
+      bg_free(t->args[k].name);
+      bg_ax_free(t->args[k].value);
+    }
+    bg_free(t->args);
+  }
+  bg_free(s);
+}
+
+/* valued := NAME '=' expr [UNIT...]      (param, input, output, init) */
+static int stmt_valued(bg_parser *P, bg_stmt *s, int with_unit) {
+  if (need_name(P, "a name", &s->name, &s->name_loc)) return P->status;
+  if (expect_op(P, '=', "after the name")) return P->status;
+  s->expr = expr(P);
+  if (!s->expr) return P->status;
+  s->unit_loc = TOK.loc;
+  if (with_unit) {
+    s->unit = bg_lex_rest_of_line(&P->lx);
+    if (!s->unit) return perr(P, NULL, "out of memory");
+  }
+  return end_of_stmt(P);
+}
+
+/* matrix := '[' expr {',' expr} {(';' | NEWLINE) expr {',' expr}} ']' */
+static int matrix(bg_parser *P, bg_stmt *s) {
+  bg_loc open = TOK.loc;
+  bg_lex_next(&P->lx);   /* '[' */
+  int cap = 0, n = 0, rows = 0, cols = -1, in_row = 0;
+  for (;;) {
+    while (TOK.kind == TK_NEWLINE || is_op(P, ';')) {
+      if (in_row) {
+        if (cols < 0) cols = in_row;
+        else if (in_row != cols) return perr(P, &TOK.loc, "matrix row %d has %d entries, expected %d", rows + 1, in_row, cols);
+        rows++;
+        in_row = 0;
+      }
+      bg_lex_next(&P->lx);
+    }
+    if (is_op(P, ']')) break;
+    if (TOK.kind == TK_EOF) return perr(P, &open, "unterminated '[': expected ']'");
+    bg_ax *e = expr(P);
+    if (!e) return P->status;
+    if (bg_grow((void **)&s->matrix, &cap, n + 1, sizeof *s->matrix)) {
+      bg_ax_free(e);
+      return perr(P, NULL, "out of memory");
+    }
+    s->matrix[n++] = e;
+    in_row++;
+    if (is_op(P, ',')) bg_lex_next(&P->lx);
+  }
+  if (in_row) {
+    if (cols < 0) cols = in_row;
+    else if (in_row != cols) return perr(P, &TOK.loc, "matrix row %d has %d entries, expected %d", rows + 1, in_row, cols);
+    rows++;
+  }
+  bg_lex_next(&P->lx);   /* ']' */
+  s->rows = rows;
+  s->cols = cols < 0 ? 0 : cols;
+  if (s->rows * s->cols != n) return perr(P, &open, "malformed matrix");
+  return 0;
+}
+
+static int kind_of(const char *w, int len) {
+  for (int k = 0; k < BG_E__COUNT; k++) {
+    const char *t = bg_ekind_text((bg_ekind)k);
+    if ((int)strlen(t) == len && strncmp(t, w, (size_t)len) == 0) return k;
+  }
+  return -1;
+}
+
+/* Law keys allowed for each kind. */
+static const char *law_keys(bg_ekind k) {
+  switch (k) {
+    case BG_E_SE: case BG_E_MSE: return "e";
+    case BG_E_SF: case BG_E_MSF: return "f";
+    case BG_E_I: return "mf";
+    case BG_E_C: return "kce";
+    case BG_E_R: return "re";
+    case BG_E_TF: case BG_E_MTF: return "m";
+    case BG_E_GY: case BG_E_MGY: return "r";
+    case BG_E_CF: return "K";
+    case BG_E_IF: return "M";
+    case BG_E_RF: return "R";
+    default: return "";
+  }
+}
+
+/* element := KIND NAME [LAWKEY '=' (expr | matrix)] */
+static int stmt_element(bg_parser *P, bg_stmt *s, int kind) {
+  char nb[64];
+  s->kind = BG_ST_ELEM;
+  s->ekind = (bg_ekind)kind;
+  bg_lex_next(&P->lx);
+  if (need_name(P, "an element name", &s->name, &s->name_loc)) return P->status;
+  const char *keys = law_keys(s->ekind);
+  if (TOK.kind == TK_NEWLINE || TOK.kind == TK_EOF) {
+    if (*keys) return perr(P, &TOK.loc, "%s '%s' needs a law, e.g. '%c = ...'",
+                           bg_ekind_synopsis(s->ekind), s->name, keys[0]);
+    return end_of_stmt(P);
+  }
+  if (!*keys) return perr(P, &TOK.loc, "a %s takes no law, near %s", bg_ekind_synopsis(s->ekind), near(P, nb, sizeof nb));
+  if (TOK.kind != TK_NAME || TOK.len != 1 || !strchr(keys, TOK.start[0])) {
+    char allowed[32];
+    int k = 0;
+    for (const char *c = keys; *c && k < 24; c++) {
+      if (c != keys) { allowed[k++] = ','; allowed[k++] = ' '; }
+      allowed[k++] = '\'';
+      allowed[k++] = *c;
+      allowed[k++] = '\'';
+    }
+    allowed[k] = 0;
+    return perr(P, &TOK.loc, "law of %s '%s' must be %s = ..., near %s", bg_ekind_synopsis(s->ekind), s->name,
+                allowed, near(P, nb, sizeof nb));
+  }
+  s->law = TOK.start[0];
+  s->law_loc = TOK.loc;
+  bg_lex_next(&P->lx);
+  if (expect_op(P, '=', "after the law keyword")) return P->status;
+  if (s->law == 'K' || s->law == 'M' || s->law == 'R') {
+    if (!is_op(P, '[')) return perr(P, &TOK.loc, "expected a matrix '[...]' for %s '%s' near %s",
+                                    bg_ekind_synopsis(s->ekind), s->name, near(P, nb, sizeof nb));
+    if (matrix(P, s)) return P->status;
+    if (s->rows != s->cols || s->rows == 0)
+      return perr(P, &s->law_loc, "matrix of %s '%s' must be square, got %d x %d", bg_ekind_synopsis(s->ekind),
+                  s->name, s->rows, s->cols);
+  } else {
+    s->expr = expr(P);
+    if (!s->expr) return P->status;
+  }
+  return end_of_stmt(P);
+}
+
+/* endpoint := NAME        (a trailing '.DIGITS' selects a port) */
+static int endpoint(bg_parser *P, bg_endpoint *ep) {
+  char *name;
+  if (need_name(P, "a node name", &name, &ep->loc)) return P->status;
+  ep->port = 0;
+  char *dot = strrchr(name, '.');
+  if (dot && dot[1]) {
+    int all = 1;
+    for (char *c = dot + 1; *c; c++)
+      if (*c < '0' || *c > '9') all = 0;
+    if (all) {
+      ep->port = atoi(dot + 1);
+      *dot = 0;
+      if (ep->port <= 0) {
+        bg_free(name);
+        return perr(P, &ep->loc, "port numbers start at 1");
+      }
+    }
+  }
+  ep->ref = name;
+  return 0;
+}
+
+/* bond := 'bond' [LABEL ':'] endpoint '->' endpoint {'->' endpoint} */
+static int stmt_bond(bg_parser *P, bg_stmt *s) {
+  char nb[64];
+  s->kind = BG_ST_BOND;
+  bg_lex_next(&P->lx);
+  int cap = 0;
+  for (;;) {
+    if (bg_grow((void **)&s->ends, &cap, s->nends + 1, sizeof *s->ends)) return perr(P, NULL, "out of memory");
+    bg_endpoint *ep = &s->ends[s->nends];
+    memset(ep, 0, sizeof *ep);
+    if (endpoint(P, ep)) return P->status;
+    s->nends++;
+    if (s->nends == 1 && is_op(P, ':') && !s->label) {
+      if (ep->port) return perr(P, &ep->loc, "a bond label cannot contain a port number");
+      s->label = ep->ref;
+      s->name_loc = ep->loc;
+      s->nends = 0;
+      bg_lex_next(&P->lx);
+      continue;
+    }
+    if (TOK.kind == TK_ARROW) {
+      bg_lex_next(&P->lx);
+      continue;
+    }
+    break;
+  }
+  if (s->nends < 2) return perr(P, &TOK.loc, "expected '->' in the bond near %s", near(P, nb, sizeof nb));
+  if (s->label && s->nends > 2) return perr(P, &s->name_loc, "a labelled bond joins exactly two nodes");
+  return end_of_stmt(P);
+}
+
+/* use := 'use' SUBSYSTEM INSTANCE ['(' NAME '=' expr {',' NAME '=' expr} ')'] */
+static int stmt_use(bg_parser *P, bg_stmt *s) {
+  s->kind = BG_ST_USE;
+  bg_lex_next(&P->lx);
+  if (need_name(P, "a subsystem name", &s->target, &s->target_loc)) return P->status;
+  if (need_name(P, "an instance name", &s->name, &s->name_loc)) return P->status;
+  if (strchr(s->name, '.')) return perr(P, &s->name_loc, "instance name '%s' cannot contain '.'", s->name);
+  if (is_op(P, '(')) {
+    bg_lex_next(&P->lx);
+    int cap = 0;
+    while (!is_op(P, ')')) {
+      if (bg_grow((void **)&s->args, &cap, s->nargs + 1, sizeof *s->args)) return perr(P, NULL, "out of memory");
+      bg_arg *a = &s->args[s->nargs];
+      memset(a, 0, sizeof *a);
+      if (need_name(P, "a parameter name", &a->name, &a->loc)) return P->status;
+      s->nargs++;
+      if (expect_op(P, '=', "after the parameter name")) return P->status;
+      a->value = expr(P);
+      if (!a->value) return P->status;
+      if (is_op(P, ',')) bg_lex_next(&P->lx);
+      else if (!is_op(P, ')')) return expect_op(P, ')', "to close the argument list");
+    }
+    bg_lex_next(&P->lx);
+  }
+  return end_of_stmt(P);
+}
+
+static int statement(bg_parser *P, stmt_vec *sv, int in_sub);
+
+static int add_subsys(bg_parser *P, bg_subsys *sub) {
+  bg_model *m = P->m;
+  for (int i = 0; i < m->nsubs; i++)
+    if (strcmp(m->subs[i]->name, sub->name) == 0)
+      return perr(P, &sub->loc, "subsystem '%s' is defined twice (first at %s:%d:%d)", sub->name,
+                  m->subs[i]->loc.file, m->subs[i]->loc.line, m->subs[i]->loc.col);
+  if (bg_grow((void **)&m->subs, &m->capsubs, m->nsubs + 1, sizeof *m->subs)) return perr(P, NULL, "out of memory");
+  m->subs[m->nsubs++] = sub;
+  return 0;
+}
+
+/* subsystem := 'subsystem' NAME NEWLINE {statement} 'end' */
+static int stmt_subsystem(bg_parser *P) {
+  bg_loc loc = TOK.loc;
+  bg_lex_next(&P->lx);
+  bg_subsys *sub = bg_calloc(1, sizeof *sub);
+  if (!sub) return perr(P, NULL, "out of memory");
+  sub->loc = loc;
+  if (need_name(P, "a subsystem name", &sub->name, &sub->loc) || end_of_stmt(P)) {
+    bg_free(sub->name);
+    bg_free(sub);
+    return P->status;
+  }
+  stmt_vec sv = {0};
+  for (;;) {
+    while (TOK.kind == TK_NEWLINE) bg_lex_next(&P->lx);
+    if (TOK.kind == TK_EOF) {
+      perr(P, &loc, "subsystem '%s' has no 'end'", sub->name);
+      break;
+    }
+    if (TOK.kind == TK_NAME && TOK.len == 3 && strncmp(TOK.start, "end", 3) == 0) {
+      bg_lex_next(&P->lx);
+      end_of_stmt(P);
+      break;
+    }
+    if (statement(P, &sv, 1)) break;
+  }
+  sub->stmts = sv.v;
+  sub->nstmts = sv.n;
+  if (P->status == 0 && add_subsys(P, sub) == 0) return 0;
+  bg_stmts_free(sub->stmts, sub->nstmts);
+  bg_free(sub->name);
+  bg_free(sub);
+  return P->status;
+}
+
+static int word_is(bg_parser *P, const char *w) {
+  return TOK.kind == TK_NAME && (int)strlen(w) == TOK.len && strncmp(TOK.start, w, (size_t)TOK.len) == 0;
+}
+
+/* statement := param | input | output | init | element | bond | use | port | import
+**            | subsystem | 'model' NAME */
+static int statement(bg_parser *P, stmt_vec *sv, int in_sub) {
+  char nb[64];
+  int kind = -1;
+  if (TOK.kind == TK_NAME || TOK.kind == TK_NUMBER) kind = kind_of(TOK.start, TOK.len);
+  if (kind >= 0) {
+    bg_stmt *s = push_stmt(P, sv);
+    return s ? stmt_element(P, s, kind) : P->status;
+  }
+  if (TOK.kind != TK_NAME) return perr(P, &TOK.loc, "expected a statement near %s", near(P, nb, sizeof nb));
+  if (word_is(P, "subsystem")) {
+    if (in_sub) return perr(P, &TOK.loc, "subsystems cannot be nested: 'end' the current one first");
+    return stmt_subsystem(P);
+  }
+  if (word_is(P, "end")) return perr(P, &TOK.loc, "'end' without a subsystem");
+  if (word_is(P, "model")) {
+    bg_lex_next(&P->lx);
+    char *name;
+    if (need_name(P, "a model name", &name, NULL)) return P->status;
+    bg_free(name);
+    return end_of_stmt(P);
+  }
+  struct { const char *w; bg_st_kind k; int unit; } valued[] = {
+    {"param", BG_ST_PARAM, 1}, {"input", BG_ST_INPUT, 1}, {"output", BG_ST_OUTPUT, 1}, {"init", BG_ST_INIT, 0}};
+  for (size_t i = 0; i < sizeof valued / sizeof valued[0]; i++) {
+    if (word_is(P, valued[i].w)) {
+      bg_stmt *s = push_stmt(P, sv);
+      if (!s) return P->status;
+      s->kind = valued[i].k;
+      bg_lex_next(&P->lx);
+      return stmt_valued(P, s, valued[i].unit);
+    }
+  }
+  if (word_is(P, "bond")) {
+    bg_stmt *s = push_stmt(P, sv);
+    return s ? stmt_bond(P, s) : P->status;
+  }
+  if (word_is(P, "use")) {
+    bg_stmt *s = push_stmt(P, sv);
+    return s ? stmt_use(P, s) : P->status;
+  }
+  if (word_is(P, "port")) {
+    if (!in_sub) return perr(P, &TOK.loc, "'port' is only allowed inside a subsystem");
+    bg_stmt *s = push_stmt(P, sv);
+    if (!s) return P->status;
+    s->kind = BG_ST_PORT;
+    bg_lex_next(&P->lx);
+    if (need_name(P, "a port name", &s->name, &s->name_loc)) return P->status;
+    if (expect_op(P, '=', "after the port name")) return P->status;
+    if (need_name(P, "the node the port exposes", &s->target, &s->target_loc)) return P->status;
+    return end_of_stmt(P);
+  }
+  if (word_is(P, "import")) {
+    bg_stmt *s = push_stmt(P, sv);
+    if (!s) return P->status;
+    s->kind = BG_ST_IMPORT;
+    bg_lex_next(&P->lx);
+    if (TOK.kind != TK_STRING) return perr(P, &TOK.loc, "expected a file name in quotes near %s", near(P, nb, sizeof nb));
+    s->name = tok_str(P);
+    if (!s->name) return P->status;
+    s->name_loc = TOK.loc;
+    bg_lex_next(&P->lx);
+    return end_of_stmt(P);
+  }
+  return perr(P, &TOK.loc, "unknown statement or element kind %s (elements: SE SF MSE MSF I C R TF MTF GY MGY 0 1 CF IF RF)",
+              near(P, nb, sizeof nb));
+}
+
+/* file := {statement | NEWLINE} EOF */
+int bg_parse_source(bg_model *m, bg_source *src) {
+  bg_parser P0, *P = &P0;
+  memset(P, 0, sizeof *P);
+  P->m = m;
+  P->src = src;
+  bg_lex_init(&P->lx, src->name, src->text);
+  stmt_vec sv = {0};
+  while (P->status == 0) {
+    while (TOK.kind == TK_NEWLINE) bg_lex_next(&P->lx);
+    if (TOK.kind == TK_EOF) break;
+    statement(P, &sv, 0);
+  }
+  src->stmts = sv.v;
+  src->nstmts = sv.n;
+  src->parsed = 1;
+  return P->status;
+}

@@ -1,0 +1,294 @@
+/*
+** bg_print.c -- the back ends that print: causality report, state equations (plain text as in
+** the paper's Appendix, or LaTeX), A B C D matrices, Graphviz DOT with power half-arrows and
+** causal strokes, straight-line C, and the tape listing.  All read the compiled model; none
+** changes its numbers.
+*/
+#include "bg_int.h"
+
+#include <ctype.h>
+#include <math.h>
+#include <stdio.h>
+#include <string.h>
+
+typedef struct {
+  const bg_model *m;
+  int latex;
+  char buf[4][512];
+  int k;
+} namer_ctx;
+
+static const char *latex_name(namer_ctx *c, const char *s) {
+  /* p_front.mus -> p_{\mathrm{front.mus}} */
+  char *out = c->buf[c->k++ & 3];
+  size_t n = 0;
+  const char *us = strchr(s, '_');
+  if (us && (us - s) <= 2 && us[1]) {
+    n += (size_t)snprintf(out, 512, "%.*s_{\\mathrm{", (int)(us - s), s);
+    s = us + 1;
+  } else {
+    n += (size_t)snprintf(out, 512, "\\mathrm{");
+  }
+  for (; *s && n < 480; s++) {
+    if (*s == '_') { out[n++] = '\\'; out[n++] = '_'; }
+    else out[n++] = *s;
+  }
+  n += (size_t)snprintf(out + n, 512 - n, us && out[1] == '_' ? "}}" : "}");
+  return out;
+}
+
+const char *bg_leaf_name(void *ud, bg_op op, int index) {
+  namer_ctx *c = ud;
+  const bg_model *m = c->m;
+  const char *s = "?";
+  switch (op) {
+    case BG_OP_STATE: s = index < m->nx ? m->xname[index] : "?"; break;
+    case BG_OP_PARAM: s = index < m->nparams ? m->params[index].name : "?"; break;
+    case BG_OP_INPUT: s = index < m->ninputs ? m->inputs[index].name : "?"; break;
+    case BG_OP_TIME: s = "t"; break;
+    case BG_OP_UNKNOWN: {
+      char *o = c->buf[c->k++ & 3];
+      snprintf(o, 512, "z%d", index);
+      return o;
+    }
+    default: break;
+  }
+  return c->latex ? latex_name(c, s) : s;
+}
+
+static int compiled(const bg_model *m) { return m && m->compiled; }
+
+int bg_model_print_causality(const bg_model *m, FILE *out) {
+  if (!m || !m->causal_done) return BG_ESTATE;
+  fprintf(out, "bonds (%d):\n", m->nbonds);
+  for (int b = 0; b < m->nbonds; b++) {
+    const bg_bond *bd = &m->bonds[b];
+    const char *t = m->nodes[bd->tail].name, *h = m->nodes[bd->head].name;
+    const char *setter = bd->eside == BG_CAUSE_TAIL ? t : bd->eside == BG_CAUSE_HEAD ? h : "(none)";
+    const char *other = bd->eside == BG_CAUSE_TAIL ? h : t;
+    fprintf(out, "  %3d  %s%s%s -> %s%s  effort set by %s, flow set by %s%s%s\n", b + 1, bd->label ? bd->label : "",
+            bd->label ? ": " : "", t, h, "", setter, other, bd->loop_var >= 0 ? "  [algebraic loop variable]" : "",
+            bd->conflict ? "  [CONFLICT]" : "");
+  }
+  fprintf(out, "states (%d):\n", m->nx);
+  for (int k = 0; k < m->nx; k++) {
+    const bg_node_t *nd = &m->nodes[m->xnode[k]];
+    fprintf(out, "  %3d  %-28s %s '%s'\n", k + 1, m->xname[k], bg_ekind_synopsis(nd->kind), nd->name);
+  }
+  int loops = 0;
+  for (int b = 0; b < m->nbonds; b++) loops += m->bonds[b].loop_var >= 0;
+  if (loops) {
+    fprintf(out, "algebraic loops (%d):\n", loops);
+    for (int i = 0; i < m->nnodes; i++)
+      if (m->nodes[i].arbitrary)
+        fprintf(out, "  resistor '%s' was given arbitrary causality: an algebraic loop through it is solved symbolically\n",
+                m->nodes[i].name);
+    for (int b = 0; b < m->nbonds; b++)
+      if (m->bonds[b].loop_var >= 0 && m->nodes[m->bonds[b].tail].kind != BG_E_R && m->nodes[m->bonds[b].head].kind != BG_E_R)
+        fprintf(out, "  bond %s -> %s was chosen arbitrarily inside a junction structure\n", m->nodes[m->bonds[b].tail].name,
+                m->nodes[m->bonds[b].head].name);
+  }
+  fprintf(out, "problems (%d):\n", m->nproblems);
+  for (int i = 0; i < m->nproblems; i++) {
+    const bg_problem *p = &m->problems[i];
+    const bg_loc *l = &m->nodes[p->node].loc;
+    fprintf(out, "  %s:%d:%d: %s\n", l->file ? l->file : "?", l->line, l->col, p->text);
+  }
+  return 0;
+}
+
+int bg_model_print_equations(const bg_model *m, FILE *out, bg_print_format fmt) {
+  if (!compiled(m)) return BG_ESTATE;
+  namer_ctx c = {m, fmt == BG_PRINT_LATEX, {{0}}, 0};
+  bg_print_style st = fmt == BG_PRINT_LATEX ? BG_STYLE_LATEX : BG_STYLE_PLAIN;
+  if (fmt == BG_PRINT_LATEX) fprintf(out, "\\begin{align*}\n");
+  for (int k = 0; k < m->nx; k++) {
+    if (fmt == BG_PRINT_LATEX) {
+      const char *nm = bg_leaf_name(&c, BG_OP_STATE, k);
+      fprintf(out, "\\dot{%s} &= ", nm);
+      bg_dag_print(m->dag, m->xdot[k], out, st, bg_leaf_name, &c);
+      fprintf(out, " \\\\\n");
+    } else {
+      fprintf(out, "d%s/dt = ", m->xname[k]);
+      bg_dag_print(m->dag, m->xdot[k], out, st, bg_leaf_name, &c);
+      fprintf(out, "\n");
+    }
+  }
+  for (int i = 0; i < m->noutputs; i++) {
+    if (fmt == BG_PRINT_LATEX) {
+      fprintf(out, "%s &= ", latex_name(&c, m->outputs[i].name));
+      bg_dag_print(m->dag, m->yex[i], out, st, bg_leaf_name, &c);
+      fprintf(out, " \\\\\n");
+    } else {
+      fprintf(out, "%s = ", m->outputs[i].name);
+      bg_dag_print(m->dag, m->yex[i], out, st, bg_leaf_name, &c);
+      fprintf(out, "%s%s%s\n", m->outputs[i].unit[0] ? "   [" : "", m->outputs[i].unit, m->outputs[i].unit[0] ? "]" : "");
+    }
+  }
+  if (fmt == BG_PRINT_LATEX) fprintf(out, "\\end{align*}\n");
+  return 0;
+}
+
+static void print_matrix(FILE *out, const char *name, const double *M, int r, int c) {
+  fprintf(out, "%s (%d x %d):\n", name, r, c);
+  for (int i = 0; i < r; i++) {
+    fprintf(out, " ");
+    for (int j = 0; j < c; j++) fprintf(out, " %12.6g", M[i + (size_t)j * r]);
+    fprintf(out, "\n");
+  }
+}
+
+int bg_model_print_matrices(bg_model *m, FILE *out) {
+  if (!compiled(m)) return BG_ESTATE;
+  /* linear iff no Jacobian entry depends on a state, an input or time */
+  bg_ex *roots[2] = {m->xdot, m->yex};
+  int nr[2] = {m->nx, m->noutputs};
+  for (int r = 0; r < 2; r++) {
+    bg_op ops[2] = {BG_OP_STATE, BG_OP_INPUT};
+    int nv[2] = {m->nx, m->ninputs};
+    for (int o = 0; o < 2; o++) {
+      bg_ex *e;
+      int *ri, *rj, n;
+      int rc = bg_jac_entries(m, roots[r], nr[r], ops[o], nv[o], &e, &ri, &rj, &n);
+      if (rc) return rc;
+      int nonlin = 0;
+      for (int k = 0; k < n && !nonlin; k++)
+        nonlin = bg_dag_depends(m->dag, e[k], BG_OP_STATE, -1) || bg_dag_depends(m->dag, e[k], BG_OP_INPUT, -1) ||
+                 bg_dag_depends(m->dag, e[k], BG_OP_TIME, -1);
+      bg_free(e);
+      bg_free(ri);
+      bg_free(rj);
+      if (nonlin) return bg_error(m, BG_EVALUE, NULL, "the model is nonlinear: A, B, C, D exist only for a linear model (use modes for a linearisation)");
+    }
+  }
+  int n = m->nx, nu = m->ninputs, ny = m->noutputs;
+  size_t sz = (size_t)(n + ny) * (size_t)(n + nu) + 4;
+  double *A = bg_calloc(sz, sizeof(double)), *B = bg_calloc(sz, sizeof(double));
+  double *C = bg_calloc(sz, sizeof(double)), *D = bg_calloc(sz, sizeof(double));
+  double *x = bg_calloc((size_t)n + 1, sizeof(double));
+  int rc = 0;
+  if (!A || !B || !C || !D || !x) rc = bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  if (!rc) rc = bg_model_jacobian(m, 0, x, A);
+  if (!rc) rc = bg_model_input_jacobian(m, 0, x, B);
+  if (!rc) rc = bg_model_output_jacobian(m, 0, x, C, D);
+  if (!rc) {
+    fprintf(out, "x = (");
+    for (int k = 0; k < n; k++) fprintf(out, "%s%s", k ? ", " : "", m->xname[k]);
+    fprintf(out, ")\nu = (");
+    for (int k = 0; k < nu; k++) fprintf(out, "%s%s", k ? ", " : "", m->inputs[k].name);
+    fprintf(out, ")\ny = (");
+    for (int k = 0; k < ny; k++) fprintf(out, "%s%s", k ? ", " : "", m->outputs[k].name);
+    fprintf(out, ")\n");
+    print_matrix(out, "A", A, n, n);
+    print_matrix(out, "B", B, n, nu);
+    print_matrix(out, "C", C, ny, n);
+    print_matrix(out, "D", D, ny, nu);
+  }
+  bg_free(A); bg_free(B); bg_free(C); bg_free(D); bg_free(x);
+  return rc;
+}
+
+static void dot_id(FILE *out, const char *s) {
+  fputc('"', out);
+  for (; *s; s++) {
+    if (*s == '"' || *s == '\\') fputc('\\', out);
+    fputc(*s, out);
+  }
+  fputc('"', out);
+}
+
+int bg_model_write_dot(const bg_model *m, FILE *out) {
+  if (!m || !m->elaborated) return BG_ESTATE;
+  fprintf(out, "digraph bondgraph {\n  graph [rankdir=LR, fontname=\"Helvetica\", splines=true, nodesep=0.4];\n"
+               "  node [shape=plaintext, fontname=\"Helvetica\", fontsize=12];\n  edge [dir=both, arrowsize=0.9];\n");
+  for (int i = 0; i < m->nnodes; i++) {
+    const bg_node_t *nd = &m->nodes[i];
+    fprintf(out, "  n%d [label=", i);
+    char lab[600];
+    if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) snprintf(lab, sizeof lab, "%s", bg_ekind_text(nd->kind));
+    else snprintf(lab, sizeof lab, "%s:%s", bg_ekind_text(nd->kind), nd->name);
+    dot_id(out, lab);
+    if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) {
+      fprintf(out, ", xlabel=");
+      dot_id(out, nd->name);
+      fprintf(out, ", fontsize=16");
+    }
+    if (nd->derivative) fprintf(out, ", fontcolor=red");
+    fprintf(out, "];\n");
+  }
+  for (int b = 0; b < m->nbonds; b++) {
+    const bg_bond *bd = &m->bonds[b];
+    /* half-arrow at the head (power direction); causal stroke at the end that receives the
+    ** effort, i.e. opposite the end that sets it */
+    int stroke_head = bd->eside == BG_CAUSE_TAIL, stroke_tail = bd->eside == BG_CAUSE_HEAD;
+    fprintf(out, "  n%d -> n%d [arrowhead=\"%slvee\", arrowtail=\"%s\"", bd->tail, bd->head, stroke_head ? "tee" : "",
+            stroke_tail ? "tee" : "none");
+    if (bd->label) {
+      fprintf(out, ", label=");
+      dot_id(out, bd->label);
+    }
+    if (bd->conflict) fprintf(out, ", color=red");
+    else if (bd->loop_var >= 0) fprintf(out, ", color=blue");
+    fprintf(out, "];\n");
+  }
+  fprintf(out, "}\n");
+  return 0;
+}
+
+static void c_ident(char *out, size_t n, const char *s) {
+  size_t k = 0;
+  for (; *s && k + 1 < n; s++) out[k++] = (isalnum((unsigned char)*s) || *s == '_') ? *s : '_';
+  out[k] = 0;
+}
+
+int bg_model_emit_c(const bg_model *m, FILE *out) {
+  if (!compiled(m)) return BG_ESTATE;
+  bg_model *mm = (bg_model *)m;
+  namer_ctx c = {m, 0, {{0}}, 0};
+  fprintf(out, "/* State equations generated by the bg engine.\n");
+  fprintf(out, "** x: states, p: parameters, u: inputs (tables below); matrices column-major. */\n#include <math.h>\n\n");
+  fprintf(out, "#define BG_NX %d\n#define BG_NP %d\n#define BG_NU %d\n#define BG_NY %d\n\n", m->nx, m->nparams, m->ninputs, m->noutputs);
+  fprintf(out, "static const char *const bg_state_names[] = {");
+  for (int k = 0; k < m->nx; k++) fprintf(out, "%s\"%s\"", k ? ", " : "", m->xname[k]);
+  fprintf(out, "%s};\nstatic const char *const bg_param_names[] = {", m->nx ? "" : "0");
+  for (int k = 0; k < m->nparams; k++) fprintf(out, "%s\"%s\"", k ? ", " : "", m->params[k].name);
+  fprintf(out, "%s};\nstatic const double bg_param_defaults[] = {", m->nparams ? "" : "0");
+  for (int k = 0; k < m->nparams; k++) fprintf(out, "%s%.17g", k ? ", " : "", m->params[k].value);
+  fprintf(out, "%s};\n\n", m->nparams ? "" : "0");
+  char id[512];
+  (void)id;
+  (void)c_ident;
+  fprintf(out, "/* xdot = f(t, x, p, u) */\n");
+  if (bg_emit_c_function(m->dag, m->xdot, m->nx, "bg_rhs", out, bg_leaf_name, &c)) return BG_ENOMEM;
+  fprintf(out, "\n/* y = g(t, x, p, u) */\n");
+  if (bg_emit_c_function(m->dag, m->yex, m->noutputs, "bg_outputs", out, bg_leaf_name, &c)) return BG_ENOMEM;
+  bg_ex *e;
+  int *ri, *rj, n;
+  int rc = bg_jac_entries(mm, m->xdot, m->nx, BG_OP_STATE, m->nx, &e, &ri, &rj, &n);
+  if (rc) return rc;
+  fprintf(out, "\n/* the %d non-zero entries of the Jacobian d xdot / d x; J[i + j*BG_NX] */\n", n);
+  fprintf(out, "static const int bg_jac_row[] = {");
+  for (int k = 0; k < n; k++) fprintf(out, "%s%d", k ? ", " : "", ri[k]);
+  fprintf(out, "%s};\nstatic const int bg_jac_col[] = {", n ? "" : "0");
+  for (int k = 0; k < n; k++) fprintf(out, "%s%d", k ? ", " : "", rj[k]);
+  fprintf(out, "%s};\n", n ? "" : "0");
+  rc = bg_emit_c_function(m->dag, e, n, "bg_jac_entries", out, bg_leaf_name, &c) ? BG_ENOMEM : 0;
+  fprintf(out, "\nint bg_jacobian(double t, const double *x, const double *p, const double *u, double *J) {\n"
+               "  double v[%d];\n  for (int k = 0; k < BG_NX * BG_NX; k++) J[k] = 0;\n"
+               "  bg_jac_entries(t, x, p, u, v);\n  for (int k = 0; k < %d; k++) J[bg_jac_row[k] + bg_jac_col[k] * BG_NX] = v[k];\n"
+               "  (void)bg_state_names; (void)bg_param_names; (void)bg_param_defaults;\n  return 0;\n}\n",
+          n ? n : 1, n);
+  bg_free(e);
+  bg_free(ri);
+  bg_free(rj);
+  return rc;
+}
+
+int bg_model_explain(const bg_model *m, FILE *out) {
+  if (!compiled(m)) return BG_ESTATE;
+  namer_ctx c = {m, 0, {{0}}, 0};
+  fprintf(out, "right-hand side tape: %d instructions, %zu work registers, %d roots\n", bg_tape_ninstr(m->t_rhs),
+          bg_tape_work_size(m->t_rhs), bg_tape_nroots(m->t_rhs));
+  bg_tape_explain(m->t_rhs, out, bg_leaf_name, &c);
+  return 0;
+}

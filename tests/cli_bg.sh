@@ -1,0 +1,136 @@
+#!/bin/sh
+# cli_bg.sh -- end-to-end test of the `bg` command on the example models.
+# Usage: sh tests/cli_bg.sh BG_EXE CTBA_EXE SOURCE_DIR
+# Runs each subcommand (check, equations, simulate, modes, dot, emit-c), checks exit codes,
+# output formats (CSV shape, JSON validity, DOT header, C that compiles) and the error path
+# (message "file:line:col: error:", non-zero exit, no output file left behind).
+# Prints "N passed, M failed" and exits non-zero if anything failed.
+
+BG=${1:?usage: cli_bg.sh BG_EXE CTBA_EXE SOURCE_DIR}
+SRC=${3:?usage: cli_bg.sh BG_EXE CTBA_EXE SOURCE_DIR}
+EX=$SRC/examples
+TMP=$(mktemp -d "${TMPDIR:-/tmp}/cli_bg.XXXXXX") || exit 1
+trap 'rm -rf "$TMP"' EXIT INT TERM
+PASS=0
+FAIL=0
+
+ok() { PASS=$((PASS + 1)); echo "ok   $1"; }
+bad() { FAIL=$((FAIL + 1)); echo "FAIL $1"; [ -n "$2" ] && sed 's/^/     | /' "$2" | head -20; }
+# check NAME CMD...: run a shell condition, record the result
+check() { name=$1; shift; if "$@"; then ok "$name"; else bad "$name" "$LOG"; fi; }
+json_ok() { python3 -c 'import json,sys; json.load(sys.stdin)' < "$1" 2>/dev/null; }
+
+# ---- bg check ----------------------------------------------------------------------------
+LOG=$TMP/check.out
+"$BG" check "$EX/quarter_car.bg" > "$LOG" 2>&1
+check "check quarter_car: exit 0" [ $? -eq 0 ]
+missing=0
+sed -n 's/^bond *\([A-Za-z0-9_.]*\) *-> *\([A-Za-z0-9_.]*\).*/\1 \2/p' "$EX/quarter_car.bg" > "$TMP/bonds"
+[ -s "$TMP/bonds" ] || missing=1
+while read -r a b; do
+  grep -w -- "$a" "$LOG" | grep -qw -- "$b" || { missing=1; echo "     bond $a -> $b not listed"; }
+done < "$TMP/bonds"
+check "check quarter_car: lists every bond" [ $missing -eq 0 ]
+
+# ---- bg equations ------------------------------------------------------------------------
+LOG=$TMP/eq.out
+"$BG" equations "$EX/quarter_car.bg" > "$LOG" 2>&1
+check "equations: exit 0" [ $? -eq 0 ]
+check "equations: dp_ lines" grep -q 'dp_ms' "$LOG"
+check "equations: dq_ lines" grep -q 'dq_tyre' "$LOG"
+
+# ---- bg simulate: CSV --------------------------------------------------------------------
+LOG=$TMP/sim.log
+CSV=$TMP/msd.csv
+"$BG" simulate "$EX/msd.bg" --t-end 10 --dt-out 0.1 --out "$CSV" > "$LOG" 2>&1
+check "simulate msd: exit 0" [ $? -eq 0 ]
+check "simulate msd: CSV written" [ -s "$CSV" ]
+if [ -s "$CSV" ]; then
+  cp "$CSV" "$LOG"
+  n=$(wc -l < "$CSV" | tr -d ' ')
+  check "simulate msd: 102 lines (header + 101 rows), got $n" [ "$n" -eq 102 ]
+  head -1 "$CSV" > "$TMP/header"
+  LOG=$TMP/header
+  check "simulate msd: header starts with time" grep -Eq '^"?(t|time)"?(,|$)' "$TMP/header"
+  check "simulate msd: header has the states" sh -c "grep -q p_mass '$TMP/header' && grep -q q_spring '$TMP/header'"
+  check "simulate msd: header has the outputs" sh -c "grep -q position '$TMP/header' && grep -q velocity '$TMP/header'"
+  LOG=$CSV
+  # last row: t = 10, q_spring = 0.236635118 (reference case 3), 6 digits
+  check "simulate msd: x(10) matches case 3" python3 - "$CSV" <<'PY'
+import csv, sys
+rows = list(csv.reader(open(sys.argv[1])))
+h = [c.strip() for c in rows[0]]
+last = [float(v) for v in rows[-1]]
+ok = abs(last[0] - 10) < 1e-9 and abs(last[h.index("q_spring")] - 0.236635118) < 1e-6 \
+    and abs(last[h.index("p_mass")] - 0.034664857) < 1e-6
+sys.exit(0 if ok else 1)
+PY
+fi
+
+# ---- bg simulate: JSON -------------------------------------------------------------------
+LOG=$TMP/sim.json
+"$BG" simulate "$EX/msd.bg" --t-end 1 --dt-out 0.1 --json > "$LOG" 2> "$TMP/sim.err"
+check "simulate --json: exit 0" [ $? -eq 0 ]
+check "simulate --json: valid JSON" json_ok "$LOG"
+
+# ---- bg modes ----------------------------------------------------------------------------
+LOG=$TMP/modes.json
+"$BG" modes "$EX/quarter_car.bg" --json > "$LOG" 2> "$TMP/modes.err"
+check "modes --json: exit 0" [ $? -eq 0 ]
+check "modes --json: valid JSON" json_ok "$LOG"
+check "modes --json: 1.2254 Hz mode with its fields" python3 - "$LOG" <<'PY'
+import json, sys
+d = json.load(open(sys.argv[1]))
+ms = d["modes"]
+keys = {"re", "im", "freq_hz", "damping_ratio"}
+ok = all(keys <= set(m) for m in ms) and any(
+    abs(m["freq_hz"] - 1.2254) < 1e-3 and abs(m["damping_ratio"] - 0.2178) < 1e-3 for m in ms) \
+    and any(abs(m["freq_hz"] - 11.1809) < 1e-3 for m in ms)
+sys.exit(0 if ok else 1)
+PY
+
+# ---- --set changes the result ------------------------------------------------------------
+LOG=$TMP/modes_set.json
+"$BG" modes "$EX/quarter_car.bg" --set m_s=300 --json > "$LOG" 2> "$TMP/modes_set.err"
+check "modes --set m_s=300: exit 0" [ $? -eq 0 ]
+# heavier body: the body mode drops below 1.2254 Hz
+check "modes --set m_s=300: body mode lower" python3 - "$LOG" <<'PY'
+import json, sys
+ms = json.load(open(sys.argv[1]))["modes"]
+f = min(m["freq_hz"] for m in ms if m["freq_hz"] > 0)
+sys.exit(0 if f < 1.2254 - 0.02 else 1)
+PY
+
+# ---- error path --------------------------------------------------------------------------
+printf '1 j\nI mass m = 1\nbond j -> nowhere\n' > "$TMP/bad.bg"
+OUT=$TMP/bad.csv
+LOG=$TMP/bad.err
+"$BG" simulate "$TMP/bad.bg" --t-end 1 --dt-out 0.1 --out "$OUT" > "$TMP/bad.stdout" 2> "$LOG"
+check "bad model: non-zero exit" [ $? -ne 0 ]
+check "bad model: file:line:col: error: on stderr" grep -q 'bad\.bg:3:11: error:' "$LOG"
+check "bad model: message names 'nowhere'" grep -q 'nowhere' "$LOG"
+check "bad model: no output file left" [ ! -e "$OUT" ]
+"$BG" check "$TMP/no_such_file.bg" > /dev/null 2> "$LOG"
+check "missing file: non-zero exit" [ $? -ne 0 ]
+"$BG" > /dev/null 2> "$LOG"
+check "no arguments: non-zero exit" [ $? -ne 0 ]
+"$BG" frobnicate "$EX/msd.bg" > /dev/null 2> "$LOG"
+check "unknown subcommand: non-zero exit" [ $? -ne 0 ]
+
+# ---- bg dot ------------------------------------------------------------------------------
+LOG=$TMP/qc.dot
+"$BG" dot "$EX/quarter_car.bg" > "$LOG" 2>&1
+check "dot: exit 0" [ $? -eq 0 ]
+check "dot: starts with digraph" [ "$(head -c 7 "$LOG")" = "digraph" ]
+
+# ---- bg emit-c ---------------------------------------------------------------------------
+LOG=$TMP/qc.c
+"$BG" emit-c "$EX/quarter_car.bg" > "$LOG" 2> "$TMP/emit.err"
+check "emit-c: exit 0" [ $? -eq 0 ]
+cc -std=c11 -Wall -c "$LOG" -o "$TMP/qc.o" > "$TMP/cc.log" 2>&1
+rc=$?
+LOG=$TMP/cc.log
+check "emit-c: output compiles with cc -c" [ $rc -eq 0 ]
+
+echo "$PASS passed, $FAIL failed"
+[ "$FAIL" -eq 0 ]

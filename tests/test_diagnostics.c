@@ -1,0 +1,235 @@
+/*
+** test_diagnostics.c -- every class of bad model, through the public API.
+**
+** Each case is a small .bg text loaded with bg_model_load_string() under the name "diag.bg" and
+** compiled.  The first failing call must return the expected status class and leave a message
+** "diag.bg:LINE:COL: error: ..." that points at the offending token and names the thing at
+** fault.  Cases marked "wording assumed" check only a key substring where the exact message is
+** the engine's choice; where more than one location is defensible the table lists each one.
+** One case is legal on purpose: a 1-junction with a single bond.
+*/
+#include <stdarg.h>
+#include <stddef.h>
+#include <setjmp.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bg.h"
+
+#define ANY_STATUS 1   /* any negative status */
+#define MAX_LOCS 4
+
+typedef struct { int line, col; } loc;   /* col 0: any column */
+
+typedef struct {
+  const char *label;
+  const char *text;
+  int status;              /* expected status, or ANY_STATUS */
+  loc locs[MAX_LOCS];      /* acceptable locations (first entry: the preferred one) */
+  const char *keys;        /* substrings, '|' separates alternatives: one must occur */
+} diag_case;
+
+static const diag_case cases[] = {
+    {"unknown element kind", "param a = 1\nXF x m = 1\n", BG_ESYNTAX, {{2, 1}}, "XF"},
+    {"duplicate name", "1 j\nI mass m = 1\nI mass m = 2\nbond j -> mass\n", BG_ENAME, {{3, 3}},
+     "'mass'"},
+    {"bond to an unknown node", "1 j\nI mass m = 1\nbond j -> mass\nbond j -> nowhere\n", BG_ENAME,
+     {{4, 11}}, "'nowhere'"},
+    /* wording assumed: "expected '=' ..." */
+    {"missing '=' in a law", "1 j\nI mass m 1\nbond j -> mass\n", BG_ESYNTAX, {{2, 10}}, "'='"},
+    {"bad number", "param a = 3.0x2\n", BG_ESYNTAX, {{1, 11}}, "3.0x2"},
+    /* An unclosed '(' is reported where it was opened (the end of file says nothing useful);
+    ** wording assumed. */
+    {"unterminated '('", "param a = 1\nparam b = (a + 2\n", BG_ESYNTAX, {{2, 11}, {3, 1}}, "'('|')'"},
+    {"unterminated '['", "0 j\nbond j -> fld\nCF fld K = [1, 0; 0, 1\n", BG_ESYNTAX, {{3, 12}},
+     "'['"},
+    /* wording assumed: the function's name in quotes */
+    {"unknown function", "1 j\nI mass m = foo(2)\nbond j -> mass\n", ANY_STATUS, {{2, 12}},
+     "'foo'"},
+    {"unknown name in an expression", "1 j\nI mass m = 2*bar\nbond j -> mass\n", BG_ENAME,
+     {{2, 14}}, "'bar'"},
+    {"wrong arity", "1 j\nI mass m = atan2(1)\nbond j -> mass\n", ANY_STATUS, {{2, 12}},
+     "'atan2'"},
+    {"wrong arity (too many)", "param a = exp(1, 2)\n", ANY_STATUS, {{1, 11}, {1, 15}, {1, 18}},
+     "'exp'"},
+    {"bad unit", "param a = 1 furlongz\n1 j\nI mass m = a\nbond j -> mass\n", BG_EUNIT, {{1, 13}},
+     "furlongz"},
+    /* wording assumed: a field's matrix error names the field; location: the law or the '[' */
+    {"matrix not square", "0 j\nbond j -> fld\nCF fld K = [1, 2, 3; 4, 5, 6]\n", BG_ESYNTAX,
+     {{3, 8}, {3, 12}}, "'fld'"},
+    {"matrix rows of unequal length", "0 j\nbond j -> fld\nCF fld K = [1, 2; 3]\n", BG_ESYNTAX,
+     {{3, 20}, {3, 19}, {3, 12}, {3, 8}}, "'fld'"},
+    {"more bonds than a field has ports",
+     "0 j\nCF fld K = [1, 0; 0, 1]\nbond j -> fld\nbond j -> fld\nbond j -> fld\n", BG_EMODEL,
+     {{5, 11}}, "'fld'"},
+    {"law keyword wrong for the kind", "1 j\nC spr m = 1\nbond j -> spr\n", BG_ESYNTAX, {{2, 7}},
+     "'spr'"},
+    {"port number out of range", "1 a\n1 b\nTF tf m = 2\nbond a -> tf.1\nbond tf.3 -> b\n",
+     BG_EMODEL, {{5, 6}}, "'tf'"},
+    {"use of an unknown subsystem", "use Wheel w1\n", BG_ENAME, {{1, 5}}, "'Wheel'"},
+    {"subsystem port naming a missing node",
+     "subsystem S\n1 j\nI mass m = 1\nbond j -> mass\nport a = nothere\nend\nuse S s1\n", BG_ENAME,
+     {{5, 10}}, "'nothere'"},
+    {"'end' without subsystem", "param a = 1\nend\n", BG_ESYNTAX, {{2, 1}}, "'end'"},
+    {"subsystem without 'end'", "subsystem S\n1 j\n", BG_ESYNTAX, {{1, 1}, {1, 11}, {3, 1}}, "'S'"},
+    /* Causal conflicts: located at the second source, its bond or the junction; the message
+    ** names the junction or the source (wording assumed). */
+    {"two SF on one 1-junction",
+     "SF s1 f = 1\nSF s2 f = 2\nR r1 r = 1\n1 jx\nbond s1 -> jx\nbond s2 -> jx\nbond jx -> r1\n",
+     BG_ECAUSAL, {{6, 0}, {5, 0}, {2, 0}, {4, 0}}, "'jx'|'s2'|'s1'"},
+    {"two SE on one 0-junction",
+     "SE s1 e = 1\nSE s2 e = 2\nR r1 r = 1\n0 jx\nbond s1 -> jx\nbond s2 -> jx\nbond jx -> r1\n",
+     BG_ECAUSAL, {{6, 0}, {5, 0}, {2, 0}, {4, 0}}, "'jx'|'s2'|'s1'"},
+    {"element with no bond", "1 j\nI mass m = 1\nbond j -> mass\nR r1 r = 1\n", BG_EMODEL,
+     {{4, 3}, {4, 1}}, "'r1'"},
+    {"one-port element with two bonds",
+     "1 a\n1 b\nC c1 k = 1\nI mass m = 1\nbond a -> mass\nbond a -> c1\nbond b -> c1\n", BG_EMODEL,
+     {{7, 11}}, "'c1'"},
+    {"init of an unknown element", "1 j\nI mass m = 1\nbond j -> mass\ninit massx = 1\n", BG_ENAME,
+     {{4, 6}}, "'massx'"},
+    {"bond to itself", "1 j\nI mass m = 1\nbond j -> mass\nbond j -> j\n", BG_EMODEL, {{4, 6}, {4, 11}},
+     "'j'"},
+};
+
+#define NCASES (sizeof cases / sizeof cases[0])
+
+/* Load + compile; returns the first non-OK status. */
+static int load_compile(bg_model *m, const char *text) {
+  int rc = bg_model_load_string(m, "diag.bg", text, 1);
+  if (rc == BG_OK) rc = bg_model_compile(m);
+  return rc;
+}
+
+static int has_key(const char *msg, const char *keys) {
+  if (!keys[0]) return 1;
+  char buf[256];
+  snprintf(buf, sizeof buf, "%s", keys);
+  for (char *k = strtok(buf, "|"); k; k = strtok(NULL, "|"))
+    if (strstr(msg, k)) return 1;
+  return 0;
+}
+
+static void test_case(void **st) {
+  const diag_case *c = *st;
+  bg_model *m = bg_model_new();
+  assert_non_null(m);
+  int rc = load_compile(m, c->text);
+  const char *msg = bg_model_errmsg(m);
+  if (rc >= 0) fail_msg("[%s] accepted (status %d), expected an error", c->label, rc);
+  if (c->status != ANY_STATUS && rc != c->status)
+    fail_msg("[%s] status %d (%s), expected %d (%s): %s", c->label, rc, bg_status_string(rc),
+             c->status, bg_status_string(c->status), msg);
+  int line = 0, col = 0, used = 0;
+  if (sscanf(msg, "diag.bg:%d:%d: error: %n", &line, &col, &used) != 2 || used == 0)
+    fail_msg("[%s] message is not 'diag.bg:LINE:COL: error: ...': \"%s\"", c->label, msg);
+  if (!msg[used]) fail_msg("[%s] empty message text", c->label);
+  int ok = 0;
+  for (int k = 0; k < MAX_LOCS && (k == 0 || c->locs[k].line); k++) {
+    if (c->locs[k].line == 0) ok = 1;   /* any location */
+    else if (line == c->locs[k].line && (c->locs[k].col == 0 || col == c->locs[k].col)) ok = 1;
+  }
+  if (!ok)
+    fail_msg("[%s] location %d:%d, expected %d:%d: %s", c->label, line, col, c->locs[0].line,
+             c->locs[0].col, msg);
+  if (!has_key(msg, c->keys)) fail_msg("[%s] message does not name %s: %s", c->label, c->keys, msg);
+  bg_model_free(&m);
+  assert_null(m);
+}
+
+/* A 1-junction with a single bond is legal: a free mass, p' = 0. */
+static void test_single_bond_junction(void **st) {
+  (void)st;
+  bg_model *m = bg_model_new();
+  assert_non_null(m);
+  int rc = load_compile(m, "1 j\nI mass m = 2\nbond j -> mass\ninit mass = 3\n");
+  if (rc != BG_OK) fail_msg("rejected: %s", bg_model_errmsg(m));
+  assert_int_equal(bg_model_nstates(m), 1);
+  assert_int_equal(bg_model_state_index(m, "p_mass"), 0);
+  double x[1], xd[1] = {1};
+  assert_int_equal(bg_model_initial_state(m, x), BG_OK);
+  assert_true(x[0] == 3.0);
+  assert_int_equal(bg_model_rhs(m, 0.0, x, xd), BG_OK);
+  assert_true(xd[0] == 0.0);
+  assert_string_equal(bg_model_errmsg(m), "");
+  bg_model_free(&m);
+}
+
+/* Error paths that are not about the model text. */
+static void test_api_misuse(void **st) {
+  (void)st;
+  bg_model *m = bg_model_new();
+  assert_non_null(m);
+  assert_string_equal(bg_model_errmsg(m), "");
+  /* compile with nothing loaded */
+  assert_true(bg_model_compile(m) < 0);
+  assert_true(strlen(bg_model_errmsg(m)) > 0);
+  /* evaluation before compile */
+  double x[1] = {0}, xd[1];
+  assert_int_equal(bg_model_rhs(m, 0.0, x, xd), BG_ESTATE);
+  bg_model_free(&m);
+
+  m = bg_model_new();
+  assert_non_null(m);
+  int rc = bg_model_load_file(m, SOURCE_DIR "/examples/no_such_model.bg");
+  assert_int_equal(rc, BG_EIO);
+  assert_non_null(strstr(bg_model_errmsg(m), "no_such_model.bg"));
+  bg_model_free(&m);
+  bg_model_free(&m);   /* clears the pointer, so a second free is harmless */
+  bg_model_free(NULL);
+
+  /* every status has a message */
+  static const int codes[] = {BG_OK, BG_ENOMEM, BG_EIO, BG_ESYNTAX, BG_ENAME, BG_EUNIT,
+                              BG_EMODEL, BG_ECAUSAL, BG_ELOOP, BG_EDERIV, BG_ESOLVER, BG_EARG,
+                              BG_ESTATE, BG_EVALUE};
+  for (size_t k = 0; k < sizeof codes / sizeof codes[0]; k++) {
+    const char *s = bg_status_string(codes[k]);
+    assert_non_null(s);
+    assert_true(strlen(s) > 0);
+  }
+  assert_string_equal(bg_status_string(BG_EDERIV), "storage element in derivative causality");
+}
+
+/* A bad model leaves a report from bg_model_print_causality naming the conflict. */
+static void test_causality_report(void **st) {
+  (void)st;
+  bg_model *m = bg_model_new();
+  assert_non_null(m);
+  int rc = load_compile(m, "SF s1 f = 1\nSF s2 f = 2\nR r1 r = 1\n1 jx\nbond s1 -> jx\n"
+                           "bond s2 -> jx\nbond jx -> r1\n");
+  assert_int_equal(rc, BG_ECAUSAL);
+  FILE *f = tmpfile();
+  assert_non_null(f);
+  assert_int_equal(bg_model_print_causality(m, f), BG_OK);
+  long len = ftell(f);
+  assert_true(len > 0);
+  rewind(f);
+  char *s = calloc(1, (size_t)len + 1);
+  assert_non_null(s);
+  size_t got = fread(s, 1, (size_t)len, f);
+  s[got] = 0;
+  fclose(f);
+  if (!strstr(s, "jx")) fail_msg("causality report does not name 'jx':\n%s", s);
+  free(s);
+  bg_model_free(&m);
+}
+
+int main(void) {
+  struct CMUnitTest tests[NCASES + 3];
+  memset(tests, 0, sizeof tests);
+  for (size_t k = 0; k < NCASES; k++) {
+    tests[k].name = cases[k].label;
+    tests[k].test_func = test_case;
+    tests[k].initial_state = (void *)&cases[k];
+  }
+  tests[NCASES].name = "1-junction with one bond is legal";
+  tests[NCASES].test_func = test_single_bond_junction;
+  tests[NCASES + 1].name = "API misuse";
+  tests[NCASES + 1].test_func = test_api_misuse;
+  tests[NCASES + 2].name = "causality report after a conflict";
+  tests[NCASES + 2].test_func = test_causality_report;
+  return _cmocka_run_group_tests("diagnostics", tests, NCASES + 3, NULL, NULL);
+}

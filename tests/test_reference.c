@@ -1,0 +1,674 @@
+/*
+** test_reference.c -- the engine against independent answers, through include/bg.h only.
+**
+** Each test loads a model from examples/, compiles it and compares what the engine computes
+** with something the engine did not compute: the reference values of
+** shared/reference/bondgraph-cases.md (cases 1-5), closed forms (RC step response, DC motor
+** steady state and eigenvalues, equivalent inertia / capacitance / damper), hand-derived
+** state equations and Jacobian (quarter car), and conservation of energy.  States and outputs
+** are looked up by name, never by position.  Tolerances are stated next to each comparison.
+*/
+#include <stdarg.h>
+#include <stddef.h>
+#include <setjmp.h>
+#include <stdint.h>
+#include <cmocka.h>
+
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+#include "bg.h"
+
+#define EX(file) SOURCE_DIR "/examples/" file
+#define PI 3.14159265358979323846
+
+/* ---- helpers -------------------------------------------------------------------------- */
+
+/* Load and compile an example; fails the test with the engine's message on error. */
+static bg_model *load(const char *path) {
+  bg_model *m = bg_model_new();
+  assert_non_null(m);
+  int rc = bg_model_load_file(m, path);
+  if (rc == BG_OK) rc = bg_model_compile(m);
+  if (rc != BG_OK) fail_msg("%s: status %d (%s): %s", path, rc, bg_status_string(rc),
+                            bg_model_errmsg(m));
+  return m;
+}
+
+static int state(const bg_model *m, const char *name) {
+  int i = bg_model_state_index(m, name);
+  if (i < 0) fail_msg("no state named '%s'", name);
+  return i;
+}
+
+static int output(const bg_model *m, const char *name) {
+  int i = bg_model_output_index(m, name);
+  if (i < 0) fail_msg("no output named '%s'", name);
+  return i;
+}
+
+static int param(const bg_model *m, const char *name) {
+  int i = bg_model_param_index(m, name);
+  if (i < 0) fail_msg("no parameter named '%s'", name);
+  return i;
+}
+
+static double pval(const bg_model *m, const char *name) {
+  return bg_model_param_value(m, param(m, name));
+}
+
+/* |got - want| <= tol, with a message naming the quantity. */
+static void near(const char *what, double got, double want, double tol) {
+  if (!(fabs(got - want) <= tol))
+    fail_msg("%s = %.12g, expected %.12g (tolerance %.3g, error %.3g)", what, got, want, tol,
+             fabs(got - want));
+}
+
+/* Relative comparison with a floor for values near zero. */
+static void near_rel(const char *what, double got, double want, double rtol, double floor) {
+  near(what, got, want, rtol * fmax(fabs(want), floor));
+}
+
+static bg_sim_opts opts(double rtol, double atol) {
+  bg_sim_opts o;
+  memset(&o, 0, sizeof o);
+  o.rtol = rtol;
+  o.atol = atol;
+  return o;
+}
+
+/* Simulate from the model's initial state to t_end; x (n doubles) receives x(t_end). */
+static void run(bg_model *m, double rtol, double atol, double t_end, double *x) {
+  bg_sim_opts o = opts(rtol, atol);
+  assert_int_equal(bg_model_initial_state(m, x), BG_OK);
+  int rc = bg_model_simulate(m, &o, 0.0, x, t_end, t_end, NULL, NULL, NULL);
+  if (rc != BG_OK) fail_msg("simulate: %d: %s", rc, bg_model_errmsg(m));
+}
+
+/* Output recorder: keeps (t, x, y) at every output time. */
+#define REC_MAX 2048
+typedef struct {
+  int n, ny, count;
+  double t[REC_MAX];
+  double *x, *y;   /* REC_MAX * n, REC_MAX * ny */
+} recorder;
+
+static recorder *rec_new(const bg_model *m) {
+  recorder *r = calloc(1, sizeof *r);
+  assert_non_null(r);
+  r->n = bg_model_nstates(m);
+  r->ny = bg_model_noutputs(m);
+  r->x = calloc((size_t)REC_MAX * (size_t)(r->n > 0 ? r->n : 1), sizeof(double));
+  r->y = calloc((size_t)REC_MAX * (size_t)(r->ny > 0 ? r->ny : 1), sizeof(double));
+  assert_non_null(r->x);
+  assert_non_null(r->y);
+  return r;
+}
+
+static void rec_free(recorder *r) {
+  if (!r) return;
+  free(r->x);
+  free(r->y);
+  free(r);
+}
+
+static int rec_fn(double t, const double *x, const double *y, void *ud) {
+  recorder *r = ud;
+  if (r->count >= REC_MAX) return 1;
+  r->t[r->count] = t;
+  memcpy(r->x + (size_t)r->count * (size_t)r->n, x, (size_t)r->n * sizeof(double));
+  if (r->ny > 0) memcpy(r->y + (size_t)r->count * (size_t)r->ny, y, (size_t)r->ny * sizeof(double));
+  r->count++;
+  return 0;
+}
+
+static recorder *run_rec(bg_model *m, double rtol, double atol, double t_end, double dt) {
+  recorder *r = rec_new(m);
+  double *x = calloc((size_t)(r->n > 0 ? r->n : 1), sizeof(double));
+  assert_non_null(x);
+  bg_sim_opts o = opts(rtol, atol);
+  assert_int_equal(bg_model_initial_state(m, x), BG_OK);
+  int rc = bg_model_simulate(m, &o, 0.0, x, t_end, dt, rec_fn, r, NULL);
+  free(x);
+  if (rc != BG_OK) fail_msg("simulate: %d: %s", rc, bg_model_errmsg(m));
+  return r;
+}
+
+/* Read everything a printer wrote into a NUL-terminated heap string. */
+static char *capture(int (*print)(const bg_model *, FILE *), const bg_model *m) {
+  FILE *f = tmpfile();
+  assert_non_null(f);
+  assert_int_equal(print(m, f), BG_OK);
+  long len = ftell(f);
+  assert_true(len >= 0);
+  rewind(f);
+  char *s = malloc((size_t)len + 1);
+  assert_non_null(s);
+  size_t got = fread(s, 1, (size_t)len, f);
+  s[got] = 0;
+  fclose(f);
+  return s;
+}
+
+static int print_eq_text(const bg_model *m, FILE *f) {
+  return bg_model_print_equations(m, f, BG_PRINT_TEXT);
+}
+
+/* Deterministic pseudo-random numbers in [lo, hi) (xorshift), so failures reproduce. */
+static uint64_t rng_state = 0x9e3779b97f4a7c15u;
+static double urand(double lo, double hi) {
+  rng_state ^= rng_state << 13;
+  rng_state ^= rng_state >> 7;
+  rng_state ^= rng_state << 17;
+  return lo + (hi - lo) * (double)(rng_state >> 11) / 9007199254740992.0;
+}
+
+/* ---- case 1: RC step response vs closed form ------------------------------------------- */
+
+static void test_rc_step(void **st) {
+  (void)st;
+  bg_model *m = load(EX("rc.bg"));
+  assert_int_equal(bg_model_nstates(m), 1);
+  (void)state(m, "q_cap");
+  int iy = output(m, "y");
+  double r = pval(m, "r"), c = pval(m, "c");
+  near("r", r, 2.0, 0.0);
+  near("c", c, 0.25, 0.0);
+  /* rtol 1e-10: the closed form is matched to 1e-8 absolute on a response of size 1. */
+  recorder *rec = run_rec(m, 1e-10, 1e-12, 3.0, 0.05);
+  assert_true(rec->count >= 61);
+  for (int k = 0; k < rec->count; k++) {
+    double t = rec->t[k];
+    char what[64];
+    snprintf(what, sizeof what, "y(%.2f)", t);
+    near(what, rec->y[(size_t)k * (size_t)rec->ny + (size_t)iy], 1.0 - exp(-t / (r * c)), 1e-8);
+  }
+  rec_free(rec);
+  bg_model_free(&m);
+  assert_null(m);
+}
+
+/* ---- case 2: parallel RLC -------------------------------------------------------------- */
+
+static void test_rlc_parallel(void **st) {
+  (void)st;
+  bg_model *m = load(EX("rlc_parallel.bg"));
+  assert_int_equal(bg_model_nstates(m), 2);
+  int ip = state(m, "p_L1"), iq = state(m, "q_C1");
+  double x[2];
+  assert_int_equal(bg_model_initial_state(m, x), BG_OK);
+  near("p_L1(0)", x[ip], 1.0, 0.0);
+  near("q_C1(0)", x[iq], 1.0, 0.0);
+  run(m, 1e-11, 1e-14, 10.0, x);
+  /* Reference given to 9 decimals: accept one unit in the last place. */
+  near("p_L1(10)", x[ip], 0.003215364, 1e-9);
+  near("q_C1(10)", x[iq], -0.012941078, 1e-9);
+  bg_model_free(&m);
+}
+
+/* ---- case 3: mass-spring-damper -------------------------------------------------------- */
+
+static void test_msd(void **st) {
+  (void)st;
+  bg_model *m = load(EX("msd.bg"));
+  assert_int_equal(bg_model_nstates(m), 2);
+  int ip = state(m, "p_mass"), iq = state(m, "q_spring");
+  double x[2];
+  run(m, 1e-11, 1e-14, 10.0, x);
+  near("p_mass(10)", x[ip], 0.034664857, 1e-9);
+  near("q_spring(10)", x[iq], 0.236635118, 1e-9);
+  /* Equilibrium from a poor guess: q_ss = F/k = 0.25, p_ss = 0. */
+  x[ip] = 0.3;
+  x[iq] = -1.0;
+  int rc = bg_model_equilibrium(m, 0.0, x);
+  if (rc != BG_OK) fail_msg("equilibrium: %s", bg_model_errmsg(m));
+  near("q_ss", x[iq], 0.25, 1e-10);
+  near("p_ss", x[ip], 0.0, 1e-10);
+  bg_model_free(&m);
+}
+
+/* ---- case 4: quarter car --------------------------------------------------------------- */
+
+typedef struct { int qt, pu, qs, ps; } qc_index;
+
+static qc_index qc_states(const bg_model *m) {
+  qc_index q;
+  q.qt = state(m, "q_tyre");
+  q.pu = state(m, "p_mu");
+  q.qs = state(m, "q_spring");
+  q.ps = state(m, "p_ms");
+  return q;
+}
+
+static void test_quarter_car_modes(void **st) {
+  (void)st;
+  bg_model *m = load(EX("quarter_car.bg"));
+  assert_int_equal(bg_model_nstates(m), 4);
+  (void)qc_states(m);
+  double x[4] = {0, 0, 0, 0}, re[4], im[4];
+  assert_int_equal(bg_model_modes(m, 0.0, x, re, im, NULL), BG_OK);
+  /* Sorted by |lambda|, conjugate pairs adjacent, positive imaginary part first (bg.h).
+  ** Reference to 4 decimals: tolerance 1e-4. */
+  const double want_re[4] = {-1.6771, -1.6771, -14.6086, -14.6086};
+  const double want_im[4] = {7.5146, -7.5146, 68.7159, -68.7159};
+  const double want_hz[2] = {1.2254, 11.1809}, want_zeta[2] = {0.2178, 0.2079};
+  for (int i = 0; i < 4; i++) {
+    char what[32];
+    snprintf(what, sizeof what, "re[%d]", i);
+    near(what, re[i], want_re[i], 1e-4);
+    snprintf(what, sizeof what, "|im[%d]|", i);
+    near(what, fabs(im[i]), fabs(want_im[i]), 1e-4);
+  }
+  assert_true(im[0] > 0 && im[1] < 0 && im[2] > 0 && im[3] < 0);
+  for (int k = 0; k < 2; k++) {
+    double mag = hypot(re[2 * k], im[2 * k]);
+    near("freq_hz", mag / (2.0 * PI), want_hz[k], 1e-4);
+    near("zeta", -re[2 * k] / mag, want_zeta[k], 1e-4);
+  }
+  bg_model_free(&m);
+}
+
+static void test_quarter_car_response(void **st) {
+  (void)st;
+  bg_model *m = load(EX("quarter_car.bg"));
+  qc_index q = qc_states(m);
+  double x[4];
+  run(m, 1e-10, 1e-14, 2.0, x);
+  /* Reference to 9 significant digits; accept 1.5 units in the 9th digit (the reference is
+  ** itself an LSODA solution at rtol 1e-10). */
+  near("q_t(2)", x[q.qt], 5.49428989e-5, 1.5e-13);
+  near("p_u(2)", x[q.pu], -7.58163598e-3, 1.5e-11);
+  near("q_s(2)", x[q.qs], 2.85639731e-4, 1.5e-12);
+  near("p_s(2)", x[q.ps], -1.07445450, 1.5e-8);
+  bg_model_free(&m);
+}
+
+/* Hand-derived right-hand side of case 4 (bondgraph-cases.md). */
+static void qc_hand_rhs(const double P[5], double vr, double qt, double pu, double qs, double ps,
+                        double out[4], double scale[4]) {
+  double ms = P[0], mu = P[1], ks = P[2], bs = P[3], kt = P[4];
+  double vrel = pu / mu - ps / ms;
+  out[0] = vr - pu / mu;
+  out[1] = kt * qt - ks * qs - bs * vrel;
+  out[2] = vrel;
+  out[3] = ks * qs + bs * vrel;
+  scale[0] = fabs(vr) + fabs(pu / mu);
+  scale[1] = fabs(kt * qt) + fabs(ks * qs) + fabs(bs * pu / mu) + fabs(bs * ps / ms);
+  scale[2] = fabs(pu / mu) + fabs(ps / ms);
+  scale[3] = fabs(ks * qs) + fabs(bs * pu / mu) + fabs(bs * ps / ms);
+}
+
+static void test_quarter_car_rhs_terms(void **st) {
+  (void)st;
+  bg_model *m = load(EX("quarter_car.bg"));
+  qc_index q = qc_states(m);
+  static const char *const names[5] = {"m_s", "m_u", "k_s", "b_s", "k_t"};
+  /* The parameter values after unit conversion (kN/m -> N/m etc). */
+  const double ref[5] = {250, 35, 16000, 1000, 160000};
+  int pi[5];
+  for (int k = 0; k < 5; k++) {
+    pi[k] = param(m, names[k]);
+    near_rel(names[k], bg_model_param_value(m, pi[k]), ref[k], 1e-15, 1.0);
+  }
+  int iu = bg_model_input_index(m, "v_r");
+  assert_true(iu >= 0);
+  for (int trial = 0; trial < 20; trial++) {
+    double P[5];
+    for (int k = 0; k < 5; k++) {
+      P[k] = ref[k] * urand(0.3, 3.0);
+      assert_int_equal(bg_model_set_param(m, pi[k], P[k]), BG_OK);
+    }
+    double vr = urand(-1, 1);
+    assert_int_equal(bg_model_set_input_value(m, iu, vr), BG_OK);
+    double x[4], xd[4], want[4], scale[4];
+    x[q.qt] = urand(-0.1, 0.1);
+    x[q.pu] = urand(-50, 50);
+    x[q.qs] = urand(-0.2, 0.2);
+    x[q.ps] = urand(-300, 300);
+    assert_int_equal(bg_model_rhs(m, urand(0, 5), x, xd), BG_OK);
+    qc_hand_rhs(P, vr, x[q.qt], x[q.pu], x[q.qs], x[q.ps], want, scale);
+    const int idx[4] = {q.qt, q.pu, q.qs, q.ps};
+    static const char *const what[4] = {"dq_t", "dp_u", "dq_s", "dp_s"};
+    /* 1e-12 relative to the sum of |terms|: rounding only, no missing or wrong term. */
+    for (int k = 0; k < 4; k++) near(what[k], xd[idx[k]], want[k], 1e-12 * scale[k]);
+  }
+  bg_model_free(&m);
+}
+
+static void test_quarter_car_jacobian(void **st) {
+  (void)st;
+  bg_model *m = load(EX("quarter_car.bg"));
+  qc_index q = qc_states(m);
+  const double ms = 250, mu = 35, ks = 16000, bs = 1000, kt = 160000;
+  /* Hand A matrix of case 4 in the order (q_t, p_u, q_s, p_s). */
+  const double A[4][4] = {
+      {0, -1 / mu, 0, 0},
+      {kt, -bs / mu, -ks, bs / ms},
+      {0, 1 / mu, 0, -1 / ms},
+      {0, bs / mu, ks, -bs / ms},
+  };
+  const int idx[4] = {q.qt, q.pu, q.qs, q.ps};
+  double x[4], J[16], B[4];
+  for (int trial = 0; trial < 3; trial++) {
+    for (int k = 0; k < 4; k++) x[k] = trial == 0 ? 0.0 : urand(-1, 1);
+    assert_int_equal(bg_model_jacobian(m, urand(0, 2), x, J), BG_OK);
+    for (int i = 0; i < 4; i++)
+      for (int j = 0; j < 4; j++) {
+        char what[32];
+        snprintf(what, sizeof what, "J[%d][%d]", i, j);
+        near(what, J[idx[i] + 4 * idx[j]], A[i][j], 1e-12 * fabs(A[i][j]));
+      }
+  }
+  /* B = d x'/d v_r = (1, 0, 0, 0). */
+  assert_int_equal(bg_model_ninputs(m), 1);
+  assert_int_equal(bg_model_input_jacobian(m, 0.3, x, B), BG_OK);
+  near("B[q_t]", B[q.qt], 1.0, 0.0);
+  near("B[p_u]", B[q.pu], 0.0, 0.0);
+  near("B[q_s]", B[q.qs], 0.0, 0.0);
+  near("B[p_s]", B[q.ps], 0.0, 0.0);
+  bg_model_free(&m);
+}
+
+static void test_quarter_car_printed(void **st) {
+  (void)st;
+  bg_model *m = load(EX("quarter_car.bg"));
+  char *s = capture(print_eq_text, m);
+  static const char *const want[] = {"q_tyre", "p_mu", "q_spring", "p_ms", "dp_", "dq_"};
+  for (size_t k = 0; k < sizeof want / sizeof want[0]; k++)
+    if (!strstr(s, want[k])) fail_msg("equations lack '%s':\n%s", want[k], s);
+  free(s);
+  FILE *f = tmpfile();
+  assert_non_null(f);
+  assert_int_equal(bg_model_print_equations(m, f, BG_PRINT_LATEX), BG_OK);
+  assert_true(ftell(f) > 0);
+  fclose(f);
+  bg_model_free(&m);
+}
+
+/* Energy rate: stored energy is quadratic in x for a linear model, so the central difference
+** E(x + h f) - E(x - h f) = 2 h grad(E).f holds to rounding; compare with p_src - p_diss. */
+static void test_quarter_car_power(void **st) {
+  (void)st;
+  bg_model *m = load(EX("quarter_car.bg"));
+  int iu = bg_model_input_index(m, "v_r");
+  assert_true(iu >= 0);
+  for (int trial = 0; trial < 10; trial++) {
+    double x[4], f[4], xp[4], xm[4], e, pd, ps, ep, em, dum1, dum2;
+    for (int k = 0; k < 4; k++) x[k] = urand(-1, 1);
+    assert_int_equal(bg_model_set_input_value(m, iu, urand(-1, 1)), BG_OK);
+    assert_int_equal(bg_model_rhs(m, 0.0, x, f), BG_OK);
+    assert_int_equal(bg_model_energy(m, 0.0, x, &e, &pd, &ps), BG_OK);
+    assert_true(e >= 0 && pd >= 0);
+    double h = 1e-6;
+    for (int k = 0; k < 4; k++) {
+      xp[k] = x[k] + h * f[k];
+      xm[k] = x[k] - h * f[k];
+    }
+    assert_int_equal(bg_model_energy(m, 0.0, xp, &ep, &dum1, &dum2), BG_OK);
+    assert_int_equal(bg_model_energy(m, 0.0, xm, &em, &dum1, &dum2), BG_OK);
+    double rate = (ep - em) / (2 * h);
+    /* Rounding in (ep - em) is about 1e-16 * e / h; allow 1e-7 of the largest power. */
+    near("dE/dt", rate, ps - pd, 1e-7 * fmax(fabs(ps) + pd, e));
+  }
+  bg_model_free(&m);
+}
+
+/* ---- case 5: the 17-mass chain --------------------------------------------------------- */
+
+static void test_chain17(void **st) {
+  (void)st;
+  bg_model *m = load(EX("chain17.bg"));
+  assert_int_equal(bg_model_nstates(m), 34);
+  double x[34];
+  run(m, 1e-10, 1e-12, 20.0, x);
+  /* Reference to 6 decimals: one unit in the last place. */
+  near("p_mass1(20)", x[state(m, "p_mass1")], 0.264594, 1e-6);
+  near("q_spring1(20)", x[state(m, "q_spring1")], 1.929639, 1e-6);
+  near("p_mass2(20)", x[state(m, "p_mass2")], 0.480850, 1e-6);
+  near("q_spring2(20)", x[state(m, "q_spring2")], 1.710837, 1e-6);
+  /* Static check: at equilibrium every spring carries F, so q_i = F/k = 1 and p_i = 0. */
+  assert_int_equal(bg_model_equilibrium(m, 0.0, x), BG_OK);
+  for (int i = 1; i <= 17; i++) {
+    char name[32];
+    snprintf(name, sizeof name, "q_spring%d", i);
+    near(name, x[state(m, name)], 1.0, 1e-9);
+    snprintf(name, sizeof name, "p_mass%d", i);
+    near(name, x[state(m, name)], 0.0, 1e-9);
+  }
+  bg_model_free(&m);
+}
+
+/* ---- gyrator: the DC motor ------------------------------------------------------------- */
+
+static void test_dc_motor(void **st) {
+  (void)st;
+  bg_model *m = load(EX("dc_motor.bg"));
+  assert_int_equal(bg_model_nstates(m), 2);
+  int il = state(m, "p_arm_l"), ir = state(m, "p_rotor");
+  double V = pval(m, "V"), R = pval(m, "R_a"), L = pval(m, "L_a"), K = pval(m, "K"),
+         J = pval(m, "J"), b = pval(m, "b");
+  near_rel("K", K, 0.01, 1e-15, 1);
+  near_rel("J", J, 0.01, 1e-15, 1);
+  double w_ss = K * V / (R * b + K * K), i_ss = b * w_ss / K;
+  /* Steady state by integration (20 slow time constants) and by the equilibrium solver. */
+  double x[2];
+  run(m, 1e-10, 1e-14, 12.0, x);
+  near_rel("speed(12)", x[ir] / J, w_ss, 1e-8, 1e-3);
+  near_rel("current(12)", x[il] / L, i_ss, 1e-8, 1e-3);
+  double y[8];
+  assert_true(bg_model_noutputs(m) <= 8);
+  assert_int_equal(bg_model_outputs(m, 12.0, x, y), BG_OK);
+  near_rel("output speed", y[output(m, "speed")], w_ss, 1e-8, 1e-3);
+  x[0] = x[1] = 0;
+  assert_int_equal(bg_model_equilibrium(m, 0.0, x), BG_OK);
+  near_rel("w_ss", x[ir] / J, w_ss, 1e-10, 1e-3);
+  /* Eigenvalues of [-R/L, -K/J; K/L, -b/J] (both real here):
+  ** s^2 + (R/L + b/J) s + (R b + K^2)/(L J) = 0. */
+  double tr = -(R / L + b / J), det = (R * b + K * K) / (L * J);
+  double disc = tr * tr / 4 - det;
+  assert_true(disc > 0);
+  double l1 = tr / 2 + sqrt(disc), l2 = tr / 2 - sqrt(disc);   /* |l1| < |l2| */
+  double re[2], im[2];
+  assert_int_equal(bg_model_modes(m, 0.0, x, re, im, NULL), BG_OK);
+  near_rel("lambda_mech", re[0], l1, 1e-10, 1);
+  near_rel("lambda_elec", re[1], l2, 1e-10, 1);
+  near("im", fabs(im[0]) + fabs(im[1]), 0.0, 0.0);
+  bg_model_free(&m);
+}
+
+/* ---- algebraic loop: two dampers in series vs one equivalent damper ------------------- */
+
+static void test_dampers_series(void **st) {
+  (void)st;
+  bg_model *a = load(EX("dampers_series.bg"));
+  bg_model *e = load(EX("dampers_equiv.bg"));
+  assert_int_equal(bg_model_nstates(a), 2);
+  assert_int_equal(bg_model_nstates(e), 2);
+  int ap = state(a, "p_mass"), aq = state(a, "q_spring");
+  int ep = state(e, "p_mass"), eq = state(e, "q_spring");
+  /* The loop is linear, so its elimination must give exactly the equivalent Jacobian. */
+  double x[2] = {0.3, -0.1}, xe[2], Ja[4], Je[4];
+  xe[ep] = x[ap];
+  xe[eq] = x[aq];
+  assert_int_equal(bg_model_jacobian(a, 0, x, Ja), BG_OK);
+  assert_int_equal(bg_model_jacobian(e, 0, xe, Je), BG_OK);
+  const int ia[2] = {ap, aq}, ie[2] = {ep, eq};
+  for (int i = 0; i < 2; i++)
+    for (int j = 0; j < 2; j++)
+      near("J", Ja[ia[i] + 2 * ia[j]], Je[ie[i] + 2 * ie[j]], 1e-12 * fabs(Je[ie[i] + 2 * ie[j]]));
+  /* Trajectories at rtol 1e-10 agree to 1e-8 (both are solved with the same tolerances). */
+  recorder *ra = run_rec(a, 1e-10, 1e-13, 5.0, 0.05);
+  recorder *re = run_rec(e, 1e-10, 1e-13, 5.0, 0.05);
+  assert_int_equal(ra->count, re->count);
+  int ya = output(a, "damper_force"), ye = output(e, "damper_force");
+  for (int k = 0; k < ra->count; k++) {
+    near("t", ra->t[k], re->t[k], 1e-12);
+    near("p_mass", ra->x[(size_t)k * 2 + (size_t)ap], re->x[(size_t)k * 2 + (size_t)ep], 1e-8);
+    near("q_spring", ra->x[(size_t)k * 2 + (size_t)aq], re->x[(size_t)k * 2 + (size_t)eq], 1e-8);
+    near("damper_force", ra->y[(size_t)k * (size_t)ra->ny + (size_t)ya],
+         re->y[(size_t)k * (size_t)re->ny + (size_t)ye], 1e-8);
+  }
+  rec_free(ra);
+  rec_free(re);
+  bg_model_free(&a);
+  bg_model_free(&e);
+}
+
+/* ---- derivative causality -------------------------------------------------------------- */
+
+/* Compile a model with dependent storage elements.  Returns NULL after checking a clean
+** refusal (BG_EDERIV, "file:line:col: error:" naming one of the elements), or the compiled
+** model if the engine reduced it. */
+static bg_model *load_deriv(const char *path, const char *elem_a, const char *elem_b) {
+  bg_model *m = bg_model_new();
+  assert_non_null(m);
+  assert_int_equal(bg_model_load_file(m, path), BG_OK);
+  int rc = bg_model_compile(m);
+  if (rc == BG_OK) return m;
+  const char *msg = bg_model_errmsg(m);
+  if (rc != BG_EDERIV) fail_msg("%s: expected BG_OK or BG_EDERIV, got %d: %s", path, rc, msg);
+  if (!strstr(msg, ": error: ")) fail_msg("message lacks ': error: ': %s", msg);
+  if (strncmp(msg, path, strlen(path)) != 0 && !strstr(msg, ".bg:"))
+    fail_msg("message lacks the file location: %s", msg);
+  if (!strstr(msg, elem_a) && !strstr(msg, elem_b))
+    fail_msg("message names neither '%s' nor '%s': %s", elem_a, elem_b, msg);
+  /* The causality report still lists the problem. */
+  FILE *f = tmpfile();
+  assert_non_null(f);
+  (void)bg_model_print_causality(m, f);
+  assert_true(ftell(f) > 0);
+  fclose(f);
+  bg_model_free(&m);
+  return NULL;
+}
+
+static void test_tf_inertias(void **st) {
+  (void)st;
+  bg_model *m = load_deriv(EX("tf_inertias.bg"), "in1", "in2");
+  if (!m) return;   /* clean refusal */
+  assert_true(bg_model_nstates(m) >= 1);
+  double m1 = pval(m, "m1"), m2 = pval(m, "m2"), n = pval(m, "n"), b = pval(m, "b"),
+         F = pval(m, "F");
+  double M = m1 + n * n * m2;
+  int i1 = output(m, "v1"), i2 = output(m, "v2");
+  recorder *r = run_rec(m, 1e-10, 1e-13, 5.0, 0.5);
+  for (int k = 0; k < r->count; k++) {
+    double t = r->t[k], v1 = F / b * (1 - exp(-b * t / M));
+    near("v1", r->y[(size_t)k * (size_t)r->ny + (size_t)i1], v1, 1e-8);
+    near("v2", r->y[(size_t)k * (size_t)r->ny + (size_t)i2], n * v1, 1e-8);
+  }
+  rec_free(r);
+  bg_model_free(&m);
+}
+
+static void test_two_caps(void **st) {
+  (void)st;
+  bg_model *m = load_deriv(EX("two_caps.bg"), "cap1", "cap2");
+  if (!m) return;
+  double c1 = pval(m, "c1"), c2 = pval(m, "c2"), R = pval(m, "R"), i0 = pval(m, "i0");
+  int iv = output(m, "voltage");
+  recorder *r = run_rec(m, 1e-10, 1e-13, 5.0, 0.5);
+  for (int k = 0; k < r->count; k++) {
+    double t = r->t[k], v = i0 * R * (1 - exp(-t / (R * (c1 + c2))));
+    near("v", r->y[(size_t)k * (size_t)r->ny + (size_t)iv], v, 1e-8);
+  }
+  rec_free(r);
+  bg_model_free(&m);
+}
+
+/* ---- energy ---------------------------------------------------------------------------- */
+
+static void test_energy_lossless(void **st) {
+  (void)st;
+  bg_model *m = load(EX("lossless.bg"));
+  assert_int_equal(bg_model_nstates(m), 4);
+  double x[4], e0, e1, pd, ps;
+  assert_int_equal(bg_model_initial_state(m, x), BG_OK);
+  assert_int_equal(bg_model_energy(m, 0.0, x, &e0, &pd, &ps), BG_OK);
+  /* init spring1 = 0.3, mass2 = 0.2 with m = k = 1: E = 0.3^2/2 + 0.2^2/2 = 0.065. */
+  near("E(0)", e0, 0.065, 1e-15);
+  near("p_dissipated", pd, 0.0, 0.0);
+  near("p_source", ps, 0.0, 0.0);
+  /* 100 periods of the slow mode, omega = sqrt((3 - sqrt 5)/2). */
+  double w = sqrt((3 - sqrt(5.0)) / 2), t_end = 100 * 2 * PI / w;
+  bg_sim_opts o = opts(1e-12, 1e-14);
+  double en[3];
+  int rc = bg_model_simulate(m, &o, 0.0, x, t_end, t_end / 100, NULL, NULL, en);
+  if (rc != BG_OK) fail_msg("simulate: %s", bg_model_errmsg(m));
+  assert_int_equal(bg_model_energy(m, t_end, x, &e1, &pd, &ps), BG_OK);
+  near_rel("E(100 periods)", e1, e0, 1e-8, 0);
+  near("source work", en[0], 0.0, 0.0);
+  near("dissipated work", en[1], 0.0, 0.0);
+  near("residual", en[2], e1 - e0, 1e-14);
+  bg_model_free(&m);
+}
+
+/* Damped model with a constant force: the engine's work integrals against an independent
+** answer (source work = F q(t_end) for a constant force from rest) and the power-balance
+** residual.  The work integrals are quadratures carried along with the states, so their error
+** is of the order of the integration tolerance: rtol 1e-10 over 10 s -> residual below 1e-7
+** of the dissipated work (about 0.07 J here). */
+static void test_energy_balance_damped(void **st) {
+  (void)st;
+  bg_model *m = load(EX("msd.bg"));
+  int iq = state(m, "q_spring");
+  double x[2], en[3], e0, e1, pd, ps;
+  assert_int_equal(bg_model_initial_state(m, x), BG_OK);
+  assert_int_equal(bg_model_energy(m, 0.0, x, &e0, &pd, &ps), BG_OK);
+  bg_sim_opts o = opts(1e-10, 1e-13);
+  int rc = bg_model_simulate(m, &o, 0.0, x, 10.0, 0.01, NULL, NULL, en);
+  if (rc != BG_OK) fail_msg("simulate: %s", bg_model_errmsg(m));
+  assert_int_equal(bg_model_energy(m, 10.0, x, &e1, &pd, &ps), BG_OK);
+  double F = pval(m, "F0");
+  near_rel("source work", en[0], F * x[iq], 1e-7, 1e-3);
+  near_rel("dissipated work", en[1], en[0] - (e1 - e0), 1e-7, 1e-3);
+  assert_true(en[1] > 0.01);
+  near("residual", en[2], 0.0, 1e-7 * en[1]);
+  /* The dissipation rate at the end: b v^2. */
+  double b = pval(m, "b"), v = x[state(m, "p_mass")] / pval(m, "m");
+  near_rel("p_dissipated", pd, b * v * v, 1e-12, 1e-12);
+  near_rel("p_source", ps, F * v, 1e-12, 1e-12);
+  bg_model_free(&m);
+}
+
+/* ---- parameters: changing one without recompiling -------------------------------------- */
+
+static void test_set_param_no_recompile(void **st) {
+  (void)st;
+  bg_model *m = load(EX("msd.bg"));
+  int iq = state(m, "q_spring"), ik = param(m, "k");
+  assert_int_equal(bg_model_set_param(m, ik, 8.0), BG_OK);
+  double x[2] = {0, 0};
+  assert_int_equal(bg_model_equilibrium(m, 0.0, x), BG_OK);
+  near("q_ss(k = 8)", x[iq], 1.0 / 8.0, 1e-10);
+  assert_int_equal(bg_model_set(m, "k", 2.0), BG_OK);
+  x[0] = x[1] = 0;
+  assert_int_equal(bg_model_equilibrium(m, 0.0, x), BG_OK);
+  near("q_ss(k = 2)", x[iq], 0.5, 1e-10);
+  bg_model_free(&m);
+}
+
+int main(void) {
+  const struct CMUnitTest tests[] = {
+      cmocka_unit_test(test_rc_step),
+      cmocka_unit_test(test_rlc_parallel),
+      cmocka_unit_test(test_msd),
+      cmocka_unit_test(test_quarter_car_modes),
+      cmocka_unit_test(test_quarter_car_response),
+      cmocka_unit_test(test_quarter_car_rhs_terms),
+      cmocka_unit_test(test_quarter_car_jacobian),
+      cmocka_unit_test(test_quarter_car_printed),
+      cmocka_unit_test(test_quarter_car_power),
+      cmocka_unit_test(test_chain17),
+      cmocka_unit_test(test_dc_motor),
+      cmocka_unit_test(test_dampers_series),
+      cmocka_unit_test(test_tf_inertias),
+      cmocka_unit_test(test_two_caps),
+      cmocka_unit_test(test_energy_lossless),
+      cmocka_unit_test(test_energy_balance_damped),
+      cmocka_unit_test(test_set_param_no_recompile),
+  };
+  return cmocka_run_group_tests(tests, NULL, NULL);
+}
