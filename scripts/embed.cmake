@@ -1,7 +1,7 @@
 # Turn every model/*.bg into a C string table: ctba_embedded_models[] = {name, text}.
 file(GLOB files ${DIR}/*.bg)
 list(SORT files)
-set(body "/* generated from model/*.bg: do not edit */\n#include <stddef.h>\n")
+set(body "/* generated from the model folder: do not edit */\n#include <stddef.h>\n")
 set(table "")
 set(i 0)
 foreach(f ${files})

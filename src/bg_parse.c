@@ -310,7 +310,8 @@ static int matrix(bg_parser *P, bg_stmt *s) {
     while (TOK.kind == TK_NEWLINE || is_op(P, ';')) {
       if (in_row) {
         if (cols < 0) cols = in_row;
-        else if (in_row != cols) return perr(P, &TOK.loc, "matrix row %d has %d entries, expected %d", rows + 1, in_row, cols);
+        else if (in_row != cols) return perr(P, &TOK.loc, "row %d of the matrix of %s '%s' has %d entries, expected %d", rows + 1,
+                      bg_ekind_synopsis(s->ekind), s->name, in_row, cols);
         rows++;
         in_row = 0;
       }
@@ -330,7 +331,8 @@ static int matrix(bg_parser *P, bg_stmt *s) {
   }
   if (in_row) {
     if (cols < 0) cols = in_row;
-    else if (in_row != cols) return perr(P, &TOK.loc, "matrix row %d has %d entries, expected %d", rows + 1, in_row, cols);
+    else if (in_row != cols) return perr(P, &TOK.loc, "row %d of the matrix of %s '%s' has %d entries, expected %d", rows + 1,
+                      bg_ekind_synopsis(s->ekind), s->name, in_row, cols);
     rows++;
   }
   bg_lex_next(&P->lx);   /* ']' */

@@ -99,8 +99,9 @@ struct bg_tape {
   int nroots, ninstr, nconst, nwork;
   instr *code;
   double *kval;             /* constants, copied to work[0 .. nconst) */
-  load *ld[3];              /* STATE, PARAM, INPUT gathers */
+  load *ld[3];              /* STATE, PARAM, INPUT leaves used, with their slots */
   int nld[3];
+  int blk_base[3], blk_n[3];  /* dense kinds: work[base + i] = src[i] for i < n (one memcpy) */
   int tslot;                /* slot of t, or -1 */
   int32_t *rootslot;
 };
@@ -171,7 +172,7 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   if (n < 0) goto fail;
 
   /* classify: constants, leaves, instructions; fuse single-use products into sums */
-  int nconst = 0, nleaf[3] = {0, 0, 0}, ninstr = 0;
+  int nconst = 0, nleaf[3] = {0, 0, 0}, maxidx[3] = {-1, -1, -1}, ninstr = 0;
   for (int id = 0; id < n; id++) {
     if (!(fl[id] & F_REACH)) continue;
     const bg_node *nd = bg_dag_node(d, id);
@@ -181,6 +182,7 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
       nconst++;
     } else if (k >= 0) {
       nleaf[k]++;
+      if (nd->index > maxidx[k]) maxidx[k] = nd->index;
     } else if (nd->op != BG_OP_TIME) {
       if (nd->op == BG_OP_ADD || nd->op == BG_OP_SUB) {
         bg_ex ops[2] = {nd->a, nd->b};
@@ -222,15 +224,22 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
       slot[id] = nw++;
     }
   }
+  /* a kind whose used indices fill at least half their range is copied as one block */
+  for (int k = 0; k < 3; k++)
+    if (nleaf[k] > 0 && 2 * nleaf[k] >= maxidx[k] + 1) {
+      t->blk_base[k] = nw;
+      t->blk_n[k] = maxidx[k] + 1;
+      nw += maxidx[k] + 1;
+    }
   for (int id = 0; id < n; id++) {
     if (!(fl[id] & F_REACH)) continue;
     const bg_node *nd = bg_dag_node(d, id);
     int k = load_kind(nd->op);
     if (k >= 0) {
-      t->ld[k][t->nld[k]].slot = nw;
+      slot[id] = t->blk_n[k] ? t->blk_base[k] + nd->index : nw++;
+      t->ld[k][t->nld[k]].slot = slot[id];
       t->ld[k][t->nld[k]].index = nd->index;
       t->nld[k]++;
-      slot[id] = nw++;
     } else if (nd->op == BG_OP_TIME) {
       t->tslot = nw;
       slot[id] = nw++;
@@ -318,7 +327,12 @@ int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p
     const load *ld = t->ld[k];
     const double *s = srcs[k];
     int nl = t->nld[k];
-    if (s)
+    if (t->blk_n[k]) {
+      if (s)
+        memcpy(w + t->blk_base[k], s, (size_t)t->blk_n[k] * sizeof *w);
+      else
+        memset(w + t->blk_base[k], 0, (size_t)t->blk_n[k] * sizeof *w);
+    } else if (s)
       for (int i = 0; i < nl; i++) w[ld[i].slot] = s[ld[i].index];
     else
       for (int i = 0; i < nl; i++) w[ld[i].slot] = 0.0;

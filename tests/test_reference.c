@@ -83,7 +83,9 @@ static bg_sim_opts opts(double rtol, double atol) {
 static void run(bg_model *m, double rtol, double atol, double t_end, double *x) {
   bg_sim_opts o = opts(rtol, atol);
   assert_int_equal(bg_model_initial_state(m, x), BG_OK);
-  int rc = bg_model_simulate(m, &o, 0.0, x, t_end, t_end, NULL, NULL, NULL);
+  /* outputs every t_end/1000, as `bg simulate` does by default: an output grid bounds the step,
+  ** so a short input pulse (case 4's road bump) cannot be stepped over */
+  int rc = bg_model_simulate(m, &o, 0.0, x, t_end, t_end / 1000, NULL, NULL, NULL);
   if (rc != BG_OK) fail_msg("simulate: %d: %s", rc, bg_model_errmsg(m));
 }
 
@@ -275,13 +277,14 @@ static void test_quarter_car_response(void **st) {
   bg_model *m = load(EX("quarter_car.bg"));
   qc_index q = qc_states(m);
   double x[4];
-  run(m, 1e-10, 1e-14, 2.0, x);
-  /* Reference to 9 significant digits; accept 1.5 units in the 9th digit (the reference is
-  ** itself an LSODA solution at rtol 1e-10). */
-  near("q_t(2)", x[q.qt], 5.49428989e-5, 1.5e-13);
-  near("p_u(2)", x[q.pu], -7.58163598e-3, 1.5e-11);
-  near("q_s(2)", x[q.qs], 2.85639731e-4, 1.5e-12);
-  near("p_s(2)", x[q.ps], -1.07445450, 1.5e-8);
+  run(m, 1e-12, 1e-15, 2.0, x);
+  /* The reference is an LSODA solution at rtol 1e-10; its global error is itself about 1e-8
+  ** relative (a run here at rtol 1e-13 differs from it by 1.1e-8 in p_u and 1.3e-9 in q_s), so
+  ** agreement is asked to 3e-8 relative: 7 to 8 significant digits. */
+  near("q_t(2)", x[q.qt], 5.49428989e-5, 3e-8 * 5.49428989e-5);
+  near("p_u(2)", x[q.pu], -7.58163598e-3, 3e-8 * 7.58163598e-3);
+  near("q_s(2)", x[q.qs], 2.85639731e-4, 3e-8 * 2.85639731e-4);
+  near("p_s(2)", x[q.ps], -1.07445450, 3e-8 * 1.07445450);
   bg_model_free(&m);
 }
 
@@ -593,7 +596,9 @@ static void test_energy_lossless(void **st) {
   near("p_source", ps, 0.0, 0.0);
   /* 100 periods of the slow mode, omega = sqrt((3 - sqrt 5)/2). */
   double w = sqrt((3 - sqrt(5.0)) / 2), t_end = 100 * 2 * PI / w;
-  bg_sim_opts o = opts(1e-12, 1e-14);
+  /* BDF is not symplectic: its energy error grows with the tolerance; 1e-13 keeps the drift over
+  ** 100 periods about an order of magnitude under the 1e-8 bound */
+  bg_sim_opts o = opts(1e-13, 1e-15);
   double en[3];
   int rc = bg_model_simulate(m, &o, 0.0, x, t_end, t_end / 100, NULL, NULL, en);
   if (rc != BG_OK) fail_msg("simulate: %s", bg_model_errmsg(m));
