@@ -181,7 +181,7 @@ typedef struct {
   double tape_ns, c_ns, max_rel_diff;
   char fn[128];
   int ok;
-  char why[256];
+  char why[1200];
 } emit_result;
 
 static emit_result bench_emitted(bg_model *m, long evals) {

@@ -62,13 +62,45 @@ static const char *symkind_text(bg_sym_kind k) {
   return t[k];
 }
 
+static unsigned name_hash(const char *s, size_t len) {
+  unsigned h = 2166136261u;
+  for (size_t i = 0; i < len; i++) h = (h ^ (unsigned char)s[i]) * 16777619u;
+  return h;
+}
+
+static bg_sym *local(bg_scope *s, const char *name, size_t len) {
+  if (!s->hcap) return NULL;
+  unsigned mask = (unsigned)s->hcap - 1;
+  for (unsigned h = name_hash(name, len) & mask;; h = (h + 1) & mask) {
+    int k = s->hash[h];
+    if (!k) return NULL;
+    bg_sym *y = &s->syms[k - 1];
+    if (strlen(y->name) == len && strncmp(y->name, name, len) == 0) return y;
+  }
+}
+
+/* (Re)build the hash index with capacity cap (a power of two above 2 nsyms). */
+static int rehash(bg_scope *s, int cap) {
+  int *h = bg_calloc((size_t)cap, sizeof(int));
+  if (!h) return BG_ENOMEM;
+  bg_free(s->hash);
+  s->hash = h;
+  s->hcap = cap;
+  unsigned mask = (unsigned)cap - 1;
+  for (int i = 0; i < s->nsyms; i++) {
+    unsigned k = name_hash(s->syms[i].name, strlen(s->syms[i].name)) & mask;
+    while (h[k]) k = (k + 1) & mask;
+    h[k] = i + 1;
+  }
+  return 0;
+}
+
 static int declare(bg_model *m, bg_scope *s, const char *name, bg_sym_kind kind, int index, bg_scope *inst,
                    const bg_loc *loc) {
-  for (int i = 0; i < s->nsyms; i++) {
-    if (strcmp(s->syms[i].name, name) == 0)
-      return bg_error(m, BG_ENAME, loc, "duplicate name '%s': already a %s in this %s", name,
-                      symkind_text(s->syms[i].kind), s->def ? "subsystem" : "model");
-  }
+  bg_sym *old = local(s, name, strlen(name));
+  if (old)
+    return bg_error(m, BG_ENAME, loc, "duplicate name '%s': already a %s in this %s", name, symkind_text(old->kind),
+                    s->def ? "subsystem" : "model");
   if (bg_grow((void **)&s->syms, &s->capsyms, s->nsyms + 1, sizeof *s->syms)) return oom(m);
   bg_sym *y = &s->syms[s->nsyms];
   y->name = bg_strdup(name);
@@ -77,13 +109,18 @@ static int declare(bg_model *m, bg_scope *s, const char *name, bg_sym_kind kind,
   y->index = index;
   y->scope = inst;
   s->nsyms++;
+  if (2 * s->nsyms > s->hcap) {
+    if (rehash(s, s->hcap ? 2 * s->hcap : 16)) {
+      s->nsyms--;
+      bg_free(y->name);
+      return oom(m);
+    }
+    return 0;
+  }
+  unsigned mask = (unsigned)s->hcap - 1, k = name_hash(name, strlen(name)) & mask;
+  while (s->hash[k]) k = (k + 1) & mask;
+  s->hash[k] = s->nsyms;
   return 0;
-}
-
-static bg_sym *local(bg_scope *s, const char *name, size_t len) {
-  for (int i = 0; i < s->nsyms; i++)
-    if (strlen(s->syms[i].name) == len && strncmp(s->syms[i].name, name, len) == 0) return &s->syms[i];
-  return NULL;
 }
 
 /* Look a (possibly dotted) name up.  climb: parameters and inputs may be found in enclosing

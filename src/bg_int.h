@@ -155,6 +155,8 @@ struct bg_scope {
   bg_subsys *def;       /* NULL at top level */
   bg_sym *syms;
   int nsyms, capsyms;
+  int *hash;            /* open addressing: sym index + 1, 0 empty; capacity hcap (power of 2) */
+  int hcap;
   bg_scope *next_alloc; /* all scopes of a model, for freeing */
 };
 

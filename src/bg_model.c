@@ -65,6 +65,7 @@ void bg_model_free(bg_model **mp) {
     n = s->next_alloc;
     for (int i = 0; i < s->nsyms; i++) bg_free(s->syms[i].name);
     bg_free(s->syms);
+    bg_free(s->hash);
     bg_free(s->prefix);
     bg_free(s);
   }

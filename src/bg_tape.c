@@ -24,6 +24,18 @@
 #include <stdlib.h>
 #include <string.h>
 
+/* Threaded dispatch (labels as values) where the compiler has it, a switch elsewhere. */
+#if !defined(BG_TAPE_THREADED)
+#if defined(__GNUC__)
+#define BG_TAPE_THREADED 1
+#else
+#define BG_TAPE_THREADED 0
+#endif
+#endif
+#if BG_TAPE_THREADED
+#pragma GCC diagnostic ignored "-Wpedantic"
+#endif
+
 static inline double t_sign(double a) { return a > 0 ? 1.0 : a < 0 ? -1.0 : a; }
 
 /* name, DAG op, synopsis, evaluation (TA, TB, TC: operand values) */
@@ -66,7 +78,7 @@ enum {
 #define X(name, dop, syn, expr) T_##name,
   TAPE_OPS(X)
 #undef X
-  T__COUNT
+  T_HALT   /* ends every tape; not a listed op */
 };
 
 static const int tape_dag_op[] = {
@@ -200,7 +212,7 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   }
   t->nconst = nconst;
   t->ninstr = ninstr;
-  t->code = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *t->code);
+  t->code = bg_malloc((size_t)(ninstr + 1) * sizeof *t->code); /* + the HALT */
   t->kval = bg_malloc((size_t)(nconst ? nconst : 1) * sizeof *t->kval);
   t->rootslot = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->rootslot);
   slot = bg_malloc((size_t)(n ? n : 1) * sizeof *slot);
@@ -251,7 +263,7 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
     if (bg_op_arity(nd->op) == 0) continue;
     instr in = {0, 0, nd->a, nd->b < 0 ? nd->a : nd->b, nd->c < 0 ? nd->a : nd->c};
     double e2;
-    for (int op = 0; op < T__COUNT; op++)
+    for (int op = 0; op < T_HALT; op++)
       if (tape_dag_op[op] == (int)nd->op) in.op = op;
     if (nd->op == BG_OP_POW && bg_dag_is_const(d, nd->b, &e2) && e2 == 2.0) {
       in.op = T_SQR;
@@ -297,6 +309,8 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
     slot[src[i]] = dst;
   }
   for (int k = 0; k < nroots; k++) t->rootslot[k] = slot[roots[k]];
+  t->code[ninstr].op = T_HALT;
+  t->code[ninstr].d = t->code[ninstr].a = t->code[ninstr].b = t->code[ninstr].c = 0;
   t->nwork = nw;
   bg_free(fl);
   bg_free(uses);
@@ -338,19 +352,39 @@ int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p
       for (int i = 0; i < nl; i++) w[ld[i].slot] = 0.0;
   }
   if (t->tslot >= 0) w[t->tslot] = time;
-  const instr *ip = t->code, *end = ip + t->ninstr;
+  const instr *ip = t->code;
 #define TA w[ip->a]
 #define TB w[ip->b]
 #define TC w[ip->c]
-  for (; ip < end; ip++) {
+#if BG_TAPE_THREADED
+  /* one indirect jump per handler, so the branch predictor sees each op's successor */
+  static const void *const handler[] = {
+#define X(name, dop, syn, expr) &&L_##name,
+    TAPE_OPS(X)
+#undef X
+    &&L_HALT,
+  };
+  goto *handler[ip->op];
+#define X(name, dop, syn, expr) \
+  L_##name:                     \
+  w[ip->d] = (expr);            \
+  ip++;                         \
+  goto *handler[ip->op];
+  TAPE_OPS(X)
+#undef X
+L_HALT:
+#else
+  for (;; ip++) {
     switch (ip->op) {
 #define X(name, dop, syn, expr) \
-  case T_##name: w[ip->d] = (expr); break;
+  case T_##name: w[ip->d] = (expr); continue;
       TAPE_OPS(X)
 #undef X
     default: break;
     }
+    break; /* T_HALT */
   }
+#endif
 #undef TA
 #undef TB
 #undef TC
