@@ -314,7 +314,7 @@ int main(int argc, char **argv) {
   int nb_c[3];
   for (int k = 0; k < 3; k++) {
     char *text = chain_text(sizes[k], &nb_c[k]);
-    int runs = quick ? 1 : (sizes[k] <= 100 ? 21 : sizes[k] <= 1000 ? 7 : 3);
+    int runs = quick ? 1 : (sizes[k] <= 100 ? 21 : sizes[k] <= 1000 ? 9 : 5);
     t_c[k] = time_compile("chain.bg", text, runs);
     free(text);
   }
@@ -326,9 +326,12 @@ int main(int argc, char **argv) {
   printf("%-58s %14s\n", "measurement", "value");
   printf("%-58s %14s\n", "----------------------------------------------------------",
          "--------------");
-  printf("%-58s %11.1f us\n", "(a) compile 17-mass chain, 34 states (median of 200)", t_a * 1e6);
+  char label[96];
+  snprintf(label, sizeof label, "(a) compile 17-mass chain, 34 states (median of %d)", runs_a);
+  printf("%-58s %11.1f us\n", label, t_a * 1e6);
   if (t_qc >= 0) printf("%-58s %11.1f us\n", "    compile quarter car, 4 states", t_qc * 1e6);
-  printf("%-58s %11.2f ms\n", "(b) simulate chain 20 s, 2001 outputs (median of 50)", t_b * 1e3);
+  snprintf(label, sizeof label, "(b) simulate chain 20 s, 2001 outputs (median of %d)", runs_b);
+  printf("%-58s %11.2f ms\n", label, t_b * 1e3);
   for (int k = 0; k < 3; k++) {
     char what[96];
     snprintf(what, sizeof what, "(c) compile chain N = %d (%d states, %d bonds)", sizes[k],
@@ -337,8 +340,11 @@ int main(int argc, char **argv) {
     snprintf(what, sizeof what, "    per bond");
     printf("%-58s %11.3f us\n", what, t_c[k] / nb_c[k] * 1e6);
   }
-  printf("%-58s %14s\n", "    growth N=100 -> 10000 (per bond; 1.0 = linear)", "");
-  printf("%-58s %14.2f\n", "    ratio of per-bond times", (t_c[2] / nb_c[2]) / (t_c[0] / nb_c[0]));
+  /* time ~ bonds^k: k = 1 is linear growth */
+  printf("%-58s %14.2f\n", "    growth exponent k (time ~ bonds^k), N = 100 -> 1000",
+         log(t_c[1] / t_c[0]) / log((double)nb_c[1] / nb_c[0]));
+  printf("%-58s %14.2f\n", "    growth exponent k (time ~ bonds^k), N = 1000 -> 10000",
+         log(t_c[2] / t_c[1]) / log((double)nb_c[2] / nb_c[1]));
   printf("%-58s %11.1f ns\n", "(d) rhs, tape (bg_model_rhs), 34 states", er.tape_ns);
   if (er.ok) {
     printf("%-58s %11.1f ns\n", "    rhs, emitted C -O2 (dlopen)", er.c_ns);

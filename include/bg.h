@@ -112,6 +112,9 @@ BG_API int bg_model_output_jacobian(bg_model *m, double t, const double *x, doub
 ** net power delivered by sources.  d(stored)/dt = p_source - p_dissipated holds exactly. */
 BG_API int bg_model_energy(bg_model *m, double t, const double *x, double *stored,
                            double *p_dissipated, double *p_source);
+/* Diagonal of the Hessian of the stored energy, d2E/dx_i^2 at x = 0 (1/m for an inertia, k for
+** a spring): weights that turn a mode shape into its energy distribution over the states. */
+BG_API int bg_model_energy_weights(bg_model *m, double *w);
 /* Initial state: the values given in the model (`init` or zeros). */
 BG_API int bg_model_initial_state(const bg_model *m, double *x);
 
@@ -151,8 +154,11 @@ BG_API int bg_model_print_causality(const bg_model *m, FILE *out);
 BG_API int bg_model_print_equations(const bg_model *m, FILE *out, bg_print_format fmt);
 /* For a linear model: the A, B, C, D matrices at x = 0, u = 0 (BG_EVALUE if nonlinear). */
 BG_API int bg_model_print_matrices(bg_model *m, FILE *out);
-/* Graphviz DOT: power half-arrows and causal strokes. */
+/* Graphviz DOT: power half-arrows and causal strokes; subsystem instances drawn as clusters. */
 BG_API int bg_model_write_dot(const bg_model *m, FILE *out);
+/* Only the nodes whose flattened name starts with prefix ("rear."); bonds leaving the subset end
+** in an ellipsis node, as the paper draws the bonds that join its figures. */
+BG_API int bg_model_write_dot_subset(const bg_model *m, FILE *out, const char *prefix);
 /* Straight-line C for the right-hand side, the Jacobian and the outputs. */
 BG_API int bg_model_emit_c(const bg_model *m, FILE *out);
 /* Listing of the compiled right-hand-side tape. */

@@ -131,12 +131,38 @@ static bg_ex conv_sense(eqb *E, const bg_ax *a, bg_scope *s, const conv_ctx *cx)
     return BG_EX_NONE;
   }
   const char *name = a->args[0]->name;
+  int want_flow = fn[0] == 'f';
   bg_sym *y;
   if (bg_scope_lookup(s, name, &y, 0)) {
+    /* NODE.k: port k of a two-port or field */
+    const char *dot = strrchr(name, '.');
+    int port = 0;
+    if (dot && dot[1]) {
+      port = 0;
+      for (const char *c = dot + 1; *c; c++) port = (*c >= '0' && *c <= '9' && port < 100000) ? port * 10 + (*c - '0') : -1;
+    }
+    char base[512];
+    snprintf(base, sizeof base, "%.*s", dot ? (int)(dot - name) : 0, name);
+    if (port > 0 && bg_scope_lookup(s, base, &y, 0) == 0 && y->kind == BG_SYM_NODE) {
+      bg_node_t *nd = &E->m->nodes[y->index];
+      if (port > nd->n || !nd->port_bond) {
+        fail(E, BG_ENAME, &a->args[0]->loc, "'%s' has no port %s", base, dot + 1);
+        return BG_EX_NONE;
+      }
+      if (strcmp(fn, "state") == 0) {
+        if ((nd->kind != BG_E_CF && nd->kind != BG_E_IF) || nd->state0 < 0) {
+          fail(E, BG_ENAME, &a->args[0]->loc, "state() of a port needs a C- or I-field; '%s' is a %s", base,
+               bg_ekind_synopsis(nd->kind));
+          return BG_EX_NONE;
+        }
+        return bg_dag_leaf(E->d, BG_OP_STATE, nd->state0 + port - 1);
+      }
+      int b = nd->port_bond[port - 1];
+      return want_flow ? flw(E, b) : eff(E, b);
+    }
     fail(E, BG_ENAME, &a->args[0]->loc, "%s() of unknown node or bond '%s'", fn, name);
     return BG_EX_NONE;
   }
-  int want_flow = fn[0] == 'f';
   if (strcmp(fn, "state") == 0) {
     bg_node_t *nd = y->kind == BG_SYM_NODE ? &E->m->nodes[y->index] : NULL;
     if (!nd || nd->state0 < 0 || (nd->kind != BG_E_I && nd->kind != BG_E_C)) {

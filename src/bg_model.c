@@ -320,6 +320,16 @@ int bg_model_outputs(bg_model *m, double t, const double *x, double *y) {
   return 0;
 }
 
+int bg_model_energy_weights(bg_model *m, double *w) {
+  int rc = ready(m);
+  if (rc) return rc;
+  for (int k = 0; k < m->nx; k++) {
+    bg_ex d2 = bg_dag_diff(m->dag, bg_dag_diff(m->dag, m->e_stored, BG_OP_STATE, k), BG_OP_STATE, k);
+    w[k] = bg_dag_eval(m->dag, d2, 0, NULL, m->pval, NULL, NULL);
+  }
+  return bg_dag_failed(m->dag) ? bg_error(m, BG_ENOMEM, NULL, "out of memory") : 0;
+}
+
 int bg_model_initial_state(const bg_model *m, double *x) {
   if (!m || !m->compiled) return BG_ESTATE;
   for (int k = 0; k < m->nx; k++) x[k] = bg_dag_eval(m->dag, m->x0ex[k], 0, NULL, m->pval, NULL, NULL);

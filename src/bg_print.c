@@ -197,43 +197,100 @@ static void dot_id(FILE *out, const char *s) {
   fputc('"', out);
 }
 
-int bg_model_write_dot(const bg_model *m, FILE *out) {
+static int in_subset(const bg_model *m, int n, const char *prefix) {
+  return strncmp(m->nodes[n].name, prefix, strlen(prefix)) == 0;
+}
+
+static void dot_node(const bg_model *m, FILE *out, int i, const char *indent) {
+  const bg_node_t *nd = &m->nodes[i];
+  char lab[600];
+  const char *base = strrchr(nd->name, '.');
+  base = base ? base + 1 : nd->name;
+  fprintf(out, "%sn%d [label=", indent, i);
+  if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) snprintf(lab, sizeof lab, "%s", bg_ekind_text(nd->kind));
+  else snprintf(lab, sizeof lab, "%s:%s", bg_ekind_text(nd->kind), base);
+  dot_id(out, lab);
+  if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) {
+    fprintf(out, ", xlabel=");
+    dot_id(out, base);
+    fprintf(out, ", fontsize=16");
+  }
+  if (nd->derivative) fprintf(out, ", fontcolor=red");
+  fprintf(out, "];\n");
+}
+
+/* Length of the instance prefix of a flattened name ("rear.arm.x" -> "rear.arm."), 0 at top. */
+static size_t scope_len(const char *name) {
+  const char *d = strrchr(name, '.');
+  return d ? (size_t)(d - name + 1) : 0;
+}
+
+int bg_model_write_dot_subset(const bg_model *m, FILE *out, const char *prefix) {
   if (!m || !m->elaborated) return BG_ESTATE;
+  if (!prefix) prefix = "";
   fprintf(out, "digraph bondgraph {\n  graph [rankdir=LR, fontname=\"Helvetica\", splines=true, nodesep=0.4];\n"
                "  node [shape=plaintext, fontname=\"Helvetica\", fontsize=12];\n  edge [dir=both, arrowsize=0.9];\n");
+  /* nodes, grouped in one cluster per subsystem instance (first level below the prefix) */
+  size_t pl = strlen(prefix);
+  char *done = bg_calloc((size_t)m->nnodes + 1, 1);
+  if (!done) return BG_ENOMEM;
+  int cluster = 0;
   for (int i = 0; i < m->nnodes; i++) {
-    const bg_node_t *nd = &m->nodes[i];
-    fprintf(out, "  n%d [label=", i);
-    char lab[600];
-    if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) snprintf(lab, sizeof lab, "%s", bg_ekind_text(nd->kind));
-    else snprintf(lab, sizeof lab, "%s:%s", bg_ekind_text(nd->kind), nd->name);
-    dot_id(out, lab);
-    if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) {
-      fprintf(out, ", xlabel=");
-      dot_id(out, nd->name);
-      fprintf(out, ", fontsize=16");
+    if (done[i] || !in_subset(m, i, prefix)) continue;
+    const char *rest = m->nodes[i].name + pl;
+    const char *dot = strchr(rest, '.');
+    if (!dot) {
+      dot_node(m, out, i, "  ");
+      done[i] = 1;
+      continue;
     }
-    if (nd->derivative) fprintf(out, ", fontcolor=red");
-    fprintf(out, "];\n");
+    size_t il = (size_t)(dot - m->nodes[i].name) + 1;   /* prefix + instance + '.' */
+    fprintf(out, "  subgraph cluster_%d {\n    label=", cluster++);
+    char lab[512];
+    snprintf(lab, sizeof lab, "%.*s", (int)(il - pl - 1), rest);
+    dot_id(out, lab);
+    fprintf(out, "; style=rounded; color=gray60; fontcolor=gray30;\n");
+    for (int j = i; j < m->nnodes; j++) {
+      if (done[j] || strncmp(m->nodes[j].name, m->nodes[i].name, il) != 0) continue;
+      dot_node(m, out, j, "    ");
+      done[j] = 1;
+    }
+    fprintf(out, "  }\n");
   }
+  (void)scope_len;
+  int ell = 0;
   for (int b = 0; b < m->nbonds; b++) {
     const bg_bond *bd = &m->bonds[b];
+    int tin = in_subset(m, bd->tail, prefix), hin = in_subset(m, bd->head, prefix);
+    if (!tin && !hin) continue;
+    char tail[32], head[32];
+    snprintf(tail, sizeof tail, "n%d", bd->tail);
+    snprintf(head, sizeof head, "n%d", bd->head);
+    if (!tin || !hin) {   /* a bond joining the subset to the rest: draw an ellipsis */
+      fprintf(out, "  e%d [label=\"...\", fontsize=16];\n", ell);
+      snprintf(tin ? head : tail, 32, "e%d", ell);
+      ell++;
+    }
     /* half-arrow at the head (power direction); causal stroke at the end that receives the
     ** effort, i.e. opposite the end that sets it */
     int stroke_head = bd->eside == BG_CAUSE_TAIL, stroke_tail = bd->eside == BG_CAUSE_HEAD;
-    fprintf(out, "  n%d -> n%d [arrowhead=\"%slvee\", arrowtail=\"%s\"", bd->tail, bd->head, stroke_head ? "tee" : "",
+    fprintf(out, "  %s -> %s [arrowhead=\"%slvee\", arrowtail=\"%s\"", tail, head, stroke_head ? "tee" : "",
             stroke_tail ? "tee" : "none");
     if (bd->label) {
       fprintf(out, ", label=");
-      dot_id(out, bd->label);
+      const char *base = strrchr(bd->label, '.');
+      dot_id(out, base ? base + 1 : bd->label);
     }
     if (bd->conflict) fprintf(out, ", color=red");
     else if (bd->loop_var >= 0) fprintf(out, ", color=blue");
     fprintf(out, "];\n");
   }
   fprintf(out, "}\n");
+  bg_free(done);
   return 0;
 }
+
+int bg_model_write_dot(const bg_model *m, FILE *out) { return bg_model_write_dot_subset(m, out, ""); }
 
 static void c_ident(char *out, size_t n, const char *s) {
   size_t k = 0;

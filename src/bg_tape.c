@@ -32,10 +32,6 @@
 #define BG_TAPE_THREADED 0
 #endif
 #endif
-#if BG_TAPE_THREADED
-#pragma GCC diagnostic ignored "-Wpedantic"
-#endif
-
 static inline double t_sign(double a) { return a > 0 ? 1.0 : a < 0 ? -1.0 : a; }
 
 /* name, DAG op, synopsis, evaluation (TA, TB, TC: operand values) */
@@ -116,6 +112,9 @@ struct bg_tape {
   int blk_base[3], blk_n[3];  /* dense kinds: work[base + i] = src[i] for i < n (one memcpy) */
   int tslot;                /* slot of t, or -1 */
   int32_t *rootslot;
+  int rbase;                /* roots computed by instructions land in work[rbase + k] */
+  load *fix;                /* the other roots: out[index] = work[slot] */
+  int nfix;
 };
 
 static int load_kind(bg_op op) {
@@ -128,6 +127,7 @@ void bg_tape_free(bg_tape *t) {
   bg_free(t->kval);
   for (int k = 0; k < 3; k++) bg_free(t->ld[k]);
   bg_free(t->rootslot);
+  bg_free(t->fix);
   bg_free(t);
 }
 
@@ -215,11 +215,12 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   t->code = bg_malloc((size_t)(ninstr + 1) * sizeof *t->code); /* + the HALT */
   t->kval = bg_malloc((size_t)(nconst ? nconst : 1) * sizeof *t->kval);
   t->rootslot = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->rootslot);
+  t->fix = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fix);
   slot = bg_malloc((size_t)(n ? n : 1) * sizeof *slot);
   last = bg_malloc((size_t)(n ? n : 1) * sizeof *last);
   freel = bg_malloc((size_t)(n ? n : 1) * sizeof *freel);
   src = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *src);
-  if (!t->code || !t->kval || !t->rootslot || !slot || !last || !freel || !src) goto fail;
+  if (!t->code || !t->kval || !t->rootslot || !t->fix || !slot || !last || !freel || !src) goto fail;
   for (int k = 0; k < 3; k++) {
     t->ld[k] = bg_malloc((size_t)(nleaf[k] ? nleaf[k] : 1) * sizeof *t->ld[k]);
     if (!t->ld[k]) goto fail;
@@ -229,6 +230,7 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   int nw = 0, ic = 0;
   for (int id = 0; id < n; id++) {
     last[id] = -1;
+    slot[id] = -1;
     if (!(fl[id] & F_REACH) || (fl[id] & F_FUSED)) continue;
     const bg_node *nd = bg_dag_node(d, id);
     if (nd->op == BG_OP_CONST) {
@@ -287,7 +289,13 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
     last[in.b] = ic - 1;
     last[in.c] = ic - 1;
   }
-  for (int k = 0; k < nroots; k++) last[roots[k]] = LIVE_FOREVER;
+  /* a root computed by an instruction goes to the root block, at its first position */
+  t->rbase = nw;
+  nw += nroots;
+  for (int k = nroots - 1; k >= 0; k--) {
+    last[roots[k]] = LIVE_FOREVER;
+    if (bg_op_arity(bg_dag_node(d, roots[k])->op) > 0) slot[roots[k]] = -2 - k;
+  }
 
   /* register allocation: operands dying here free their slots before the result takes one */
   int nfree = 0;
@@ -304,11 +312,18 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
     in->a = ops[0];
     in->b = ops[1];
     in->c = ops[2];
-    int32_t dst = nfree > 0 ? freel[--nfree] : nw++;
+    int32_t dst = slot[src[i]] <= -2 ? t->rbase - 2 - slot[src[i]] : nfree > 0 ? freel[--nfree] : nw++;
     in->d = dst;
     slot[src[i]] = dst;
   }
-  for (int k = 0; k < nroots; k++) t->rootslot[k] = slot[roots[k]];
+  for (int k = 0; k < nroots; k++) {
+    t->rootslot[k] = slot[roots[k]];
+    if (t->rootslot[k] != t->rbase + k) {
+      t->fix[t->nfix].slot = t->rootslot[k];
+      t->fix[t->nfix].index = k;
+      t->nfix++;
+    }
+  }
   t->code[ninstr].op = T_HALT;
   t->code[ninstr].d = t->code[ninstr].a = t->code[ninstr].b = t->code[ninstr].c = 0;
   t->nwork = nw;
@@ -332,20 +347,34 @@ fail:
 
 /* ---- evaluating ------------------------------------------------------------------------ */
 
+/* Short copies inline (most blocks are tens of doubles), long ones through memcpy. */
+static inline void copy(double *restrict dst, const double *restrict src, int n) {
+  if (n > 64) {
+    memcpy(dst, src, (size_t)n * sizeof *dst);
+    return;
+  }
+  for (int i = 0; i < n; i++) dst[i] = src[i];
+}
+
+#if BG_TAPE_THREADED
+#pragma GCC diagnostic push
+#pragma GCC diagnostic ignored "-Wpedantic" /* labels as values */
+#endif
 int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
                  double *work, double *out) {
   double *restrict w = work;
-  if (t->nconst) memcpy(w, t->kval, (size_t)t->nconst * sizeof *w);
+  copy(w, t->kval, t->nconst);
   const double *srcs[3] = {x, p, u};
   for (int k = 0; k < 3; k++) {
     const load *ld = t->ld[k];
     const double *s = srcs[k];
     int nl = t->nld[k];
     if (t->blk_n[k]) {
+      double *b = w + t->blk_base[k];
       if (s)
-        memcpy(w + t->blk_base[k], s, (size_t)t->blk_n[k] * sizeof *w);
+        copy(b, s, t->blk_n[k]);
       else
-        memset(w + t->blk_base[k], 0, (size_t)t->blk_n[k] * sizeof *w);
+        for (int i = 0; i < t->blk_n[k]; i++) b[i] = 0.0;
     } else if (s)
       for (int i = 0; i < nl; i++) w[ld[i].slot] = s[ld[i].index];
     else
@@ -388,9 +417,13 @@ L_HALT:
 #undef TA
 #undef TB
 #undef TC
-  for (int k = 0; k < t->nroots; k++) out[k] = w[t->rootslot[k]];
+  copy(out, w + t->rbase, t->nroots);
+  for (int i = 0; i < t->nfix; i++) out[t->fix[i].index] = w[t->fix[i].slot];
   return 0;
 }
+#if BG_TAPE_THREADED
+#pragma GCC diagnostic pop
+#endif
 
 /* ---- explaining ------------------------------------------------------------------------ */
 

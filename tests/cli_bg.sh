@@ -110,6 +110,13 @@ check "bad model: non-zero exit" [ $? -ne 0 ]
 check "bad model: file:line:col: error: on stderr" grep -q 'bad\.bg:3:11: error:' "$LOG"
 check "bad model: message names 'nowhere'" grep -q 'nowhere' "$LOG"
 check "bad model: no output file left" [ ! -e "$OUT" ]
+# a model that loads but fails in the solver (zero mass: the rhs is not finite)
+printf 'param m0 = 0\nI mass m = m0\nC spring k = 1\n1 v\nbond v -> mass\nbond v -> spring\ninit spring = 1\n' > "$TMP/nan.bg"
+OUT=$TMP/nan.csv
+"$BG" simulate "$TMP/nan.bg" --t-end 1 --dt-out 0.1 --out "$OUT" > "$TMP/nan.stdout" 2> "$LOG"
+check "solver failure: non-zero exit" [ $? -ne 0 ]
+check "solver failure: error on stderr" grep -q 'error:' "$LOG"
+check "solver failure: no output file left" [ ! -e "$OUT" ]
 "$BG" check "$TMP/no_such_file.bg" > /dev/null 2> "$LOG"
 check "missing file: non-zero exit" [ $? -ne 0 ]
 "$BG" > /dev/null 2> "$LOG"

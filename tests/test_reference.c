@@ -285,6 +285,13 @@ static void test_quarter_car_response(void **st) {
   near("p_u(2)", x[q.pu], -7.58163598e-3, 3e-8 * 7.58163598e-3);
   near("q_s(2)", x[q.qs], 2.85639731e-4, 3e-8 * 2.85639731e-4);
   near("p_s(2)", x[q.ps], -1.07445450, 3e-8 * 1.07445450);
+  /* A second, independent solution: classical RK4 with fixed steps h = 1e-4 and 5e-5 (the two
+  ** agree to 12 digits), which sides with this engine against the reference's 9th digit.
+  ** Agreement to 1e-9 relative. */
+  near("q_t(2) vs RK4", x[q.qt], 5.494289920812e-05, 1e-9 * 5.494289920812e-05);
+  near("p_u(2) vs RK4", x[q.pu], -7.581635898159e-03, 1e-9 * 7.581635898159e-03);
+  near("q_s(2) vs RK4", x[q.qs], 2.856397345743e-04, 1e-9 * 2.856397345743e-04);
+  near("p_s(2) vs RK4", x[q.ps], -1.074454498728, 1e-9 * 1.074454498728);
   bg_model_free(&m);
 }
 
@@ -431,6 +438,11 @@ static void test_chain17(void **st) {
   near("q_spring1(20)", x[state(m, "q_spring1")], 1.929639, 1e-6);
   near("p_mass2(20)", x[state(m, "p_mass2")], 0.480850, 1e-6);
   near("q_spring2(20)", x[state(m, "q_spring2")], 1.710837, 1e-6);
+  /* Independent fixed-step RK4 (h = 2e-3 and 1e-3 agree to 12 decimals): 1e-8 absolute. */
+  near("p_mass1(20) vs RK4", x[state(m, "p_mass1")], 0.264594132346, 1e-8);
+  near("q_spring1(20) vs RK4", x[state(m, "q_spring1")], 1.929639166935, 1e-8);
+  near("p_mass2(20) vs RK4", x[state(m, "p_mass2")], 0.480849795462, 1e-8);
+  near("q_spring2(20) vs RK4", x[state(m, "q_spring2")], 1.710836994975, 1e-8);
   /* Static check: at equilibrium every spring carries F, so q_i = F/k = 1 and p_i = 0. */
   assert_int_equal(bg_model_equilibrium(m, 0.0, x), BG_OK);
   for (int i = 1; i <= 17; i++) {
