@@ -1,7 +1,7 @@
 /*
 ** ctba_vehicle.c -- building the vehicle's compositions for the commands.
 **
-** The model files (model/*.bg) are embedded in the program at build time
+** The model files (the model folder) are embedded in the program at build time
 ** (ctba_embedded_models[]), so every command works with no file; --model-dir reads them from a
 ** folder instead, for engineers who change the bond graph.  A composition is compiled by the
 ** engine like any user's model, then the parameter set is pushed in by name.

@@ -122,7 +122,8 @@ BG_API int bg_model_initial_state(const bg_model *m, double *x);
 
 typedef struct {
   double rtol, atol;      /* defaults 1e-8, 1e-10 */
-  double h_max;           /* 0 = no limit */
+  double h_max;           /* 0 = default: the output interval, at most (t_end - t0)/100, so a
+                          ** short input pulse is not stepped over */
   long max_steps;         /* per output interval; 0 = default */
 } bg_sim_opts;
 
@@ -136,7 +137,9 @@ BG_API int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, do
                              double t_end, double dt_out, bg_sim_fn fn, void *ud,
                              double energy[3]);
 
-/* Equilibrium x' = 0 at time t; x is the initial guess in, the solution out. */
+/* Equilibrium x' = 0 at time t; x is the initial guess in, the solution out.  Where storage
+** elements are dependent (their states redundant) or momenta conserved, the equilibrium returned
+** is the one the dynamics reach from x: every linear invariant keeps its initial value. */
 BG_API int bg_model_equilibrium(bg_model *m, double t, double *x);
 
 /* Eigenvalues of the Jacobian at (t, x): re[n], im[n] (n = nstates), sorted by |lambda|;

@@ -267,9 +267,14 @@ static int ax_eval_param(bg_model *m, const bg_ax *a, bg_scope *s, double *v, co
         size_t i;
         for (i = 0; i < sizeof funcs / sizeof funcs[0]; i++)
           if (strcmp(funcs[i].name, a->name) == 0) break;
-        if (i == sizeof funcs / sizeof funcs[0] || funcs[i].arity != a->nargs) {
+        if (i == sizeof funcs / sizeof funcs[0]) {
           bg_dag_free(d);
-          return bg_error(m, BG_ENAME, &a->loc, "unknown function '%s' or wrong number of arguments in %s", a->name, what);
+          return bg_error(m, BG_ENAME, &a->loc, "unknown function '%s' in %s", a->name, what);
+        }
+        if (funcs[i].arity != a->nargs) {
+          bg_dag_free(d);
+          return bg_error(m, BG_ESYNTAX, &a->loc, "function '%s' takes %d argument%s", a->name, funcs[i].arity,
+                          funcs[i].arity == 1 ? "" : "s");
         }
         r = bg_dag_op(d, funcs[i].op, c[0], funcs[i].arity > 1 ? c[1] : BG_EX_NONE, funcs[i].arity > 2 ? c[2] : BG_EX_NONE);
       }

@@ -471,9 +471,7 @@ static int ode_rhs(double t, const double *x, double *xdot, void *ud) {
     xdot[m->nx] = v[2];
     xdot[m->nx + 1] = v[1];
   }
-  for (int i = 0; i < m->nx; i++)
-    if (!isfinite(xdot[i])) return 1;   /* recoverable: the solver retries with a smaller step */
-  return 0;
+  return 0;   /* the solver checks the values and names a non-finite derivative */
 }
 
 static int ode_jac(double t, const double *x, double *J, void *ud) {
@@ -544,6 +542,9 @@ int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, double *x
     so.h_max = opts->h_max;
     so.max_steps = opts->max_steps;
   }
+  /* without a finer output grid, bound the step to 1/100 of the run: a short input pulse
+  ** (a road bump) is then sampled instead of stepped over */
+  if (so.h_max <= 0 && !(dt_out > 0 && dt_out < (t_end - t0) / 100)) so.h_max = (t_end - t0) / 100;
   char err[600];
   err[0] = 0;
   rc = bg_ode_simulate(&ode, &so, t0, xx, t_end, dt_out, sim_out, &c, NULL, err, sizeof err);
@@ -572,11 +573,19 @@ int bg_model_equilibrium(bg_model *m, double t, double *x) {
   if (rc) return rc;
   if (!m->t_jac && (rc = build_jac(m, m->xdot, m->nx, BG_OP_STATE, m->nx, &m->t_jac, &m->jac_i, &m->jac_j, &m->njac)))
     return rc;
+  double *w = bg_malloc(((size_t)m->nx + 1) * sizeof(double));
+  if (!w) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  if ((rc = bg_model_energy_weights(m, w))) {
+    bg_free(w);
+    return rc;
+  }
+  for (int k = 0; k < m->nx; k++) w[k] = w[k] > 0 && isfinite(w[k]) ? sqrt(w[k]) : 1.0;
   sim_ctx c = {m, 0, NULL, NULL, NULL, NULL};
   bg_ode ode = {m->nx, ode_rhs, ode_jac, &c, (const char *const *)m->xname};
   char err[600];
   err[0] = 0;
-  rc = bg_ode_equilibrium(&ode, t, x, 1e-9, err, sizeof err);
+  rc = bg_ode_equilibrium_scaled(&ode, t, x, w, 1e-9, err, sizeof err);
+  bg_free(w);
   if (rc) return bg_error(m, BG_ESOLVER, NULL, "%s", err[0] ? err : "no equilibrium found");
   return 0;
 }

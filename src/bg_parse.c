@@ -151,6 +151,7 @@ static bg_ax *primary(bg_parser *P) {
       }
     }
     bg_ax *e = NULL;
+    if (P->status == 0 && TOK.kind == TK_EOF) perr(P, &loc, "unterminated '(' of '%s': expected ')'", name);
     if (P->status == 0 && expect_op(P, ')', "to close the argument list") == 0) e = ax_new(P, AX_CALL, loc, n);
     if (!e) {
       for (int i = 0; i < n; i++) bg_ax_free(args[i]);
@@ -165,6 +166,11 @@ static bg_ax *primary(bg_parser *P) {
     bg_lex_next(&P->lx);
     bg_ax *e = expr(P);
     if (!e) return NULL;
+    if (TOK.kind == TK_EOF) {
+      perr(P, &loc, "unterminated '(': expected ')'");
+      bg_ax_free(e);
+      return NULL;
+    }
     if (expect_op(P, ')', "to close '('")) { bg_ax_free(e); return NULL; }
     return e;
   }
@@ -326,6 +332,8 @@ static int matrix(bg_parser *P, bg_stmt *s) {
       return perr(P, NULL, "out of memory");
     }
     s->matrix[n++] = e;
+    s->rows = 1;     /* provisional, so bg_stmts_free releases every entry on an error */
+    s->cols = n;
     in_row++;
     if (is_op(P, ',')) bg_lex_next(&P->lx);
   }

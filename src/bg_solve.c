@@ -1008,3 +1008,162 @@ void bg_mode_info(double re, double im, double *freq_hz, double *zeta) {
   if (freq_hz) *freq_hz = f;
   if (zeta) *zeta = z;
 }
+
+/* ---- equilibrium that keeps the invariants ----------------------------------------------
+** A bond graph with dependent storage (two springs driven by one flow, a twist-beam angle that
+** is a combination of two spring deflections) has linear invariants c^T x = const: c is a left
+** null vector of the Jacobian (c^T J = 0 because c^T f(x) = 0 for every x).  Its equilibria form
+** a family, and the one the dynamics reach from x0 keeps c^T x = c^T x0.  So: find the left null
+** space once, in energy-scaled coordinates y = D x (D = diag(scale), entries of D J D^-1 are
+** then frequencies, so a relative singular-value threshold separates true zeros from slow
+** modes), and take Newton steps that solve [D J D^-1; U^T] dy = [-D f; U^T D (x0 - x)] in the
+** least-squares sense (dgelsd). */
+
+static int left_null(int n, const double *Js, double *U, int *k, double *svals) {
+  double *a = bg_malloc((size_t)n * (size_t)n * sizeof *a);
+  double *vt = bg_malloc(sizeof *vt);
+  double *superb = bg_malloc(((size_t)n + 1) * sizeof *superb);
+  if (!a || !vt || !superb) {
+    bg_free(a); bg_free(vt); bg_free(superb);
+    return BG_ENOMEM;
+  }
+  memcpy(a, Js, (size_t)n * (size_t)n * sizeof *a);
+  lapack_int info = LAPACKE_dgesvd(LAPACK_COL_MAJOR, 'A', 'N', n, n, a, n, svals, U, n, vt, 1, superb);
+  bg_free(a); bg_free(vt); bg_free(superb);
+  if (info != 0) return BG_ESOLVER;
+  double smax = n > 0 ? svals[0] : 0;
+  int r = 0;
+  while (r < n && svals[r] > 1e-10 * smax) r++;
+  /* the null vectors are the trailing columns r..n-1; move them to the front */
+  *k = n - r;
+  if (r > 0 && *k > 0) memmove(U, U + (size_t)r * (size_t)n, (size_t)(*k) * (size_t)n * sizeof *U);
+  return 0;
+}
+
+int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const double *scale, double ftol, char *err,
+                              size_t errlen) {
+  int n = ode ? ode->n : 0, rc = 0, k = 0;
+  if (err && errlen) err[0] = 0;
+  if ((rc = ode_check(ode, err, errlen)) != 0) return rc;
+  if (!ode->jac || n == 0) return bg_ode_equilibrium(ode, t, x, ftol, err, errlen);
+  if (!(ftol > 0)) ftol = 1e-9;
+  int m = n;   /* rows of the stacked system: n + k, at most 2n */
+  size_t nn = (size_t)n * (size_t)n;
+  double *mem = bg_malloc((3 * nn + 2 * nn + 10 * (size_t)n + 4) * sizeof *mem);
+  if (!mem) {
+    set_err(err, errlen, "out of memory in the equilibrium solver");
+    return BG_ENOMEM;
+  }
+  double *J = mem, *Js = J + nn, *U = Js + nn, *A = U + nn, *f = A + 2 * nn, *D = f + n, *x0 = D + n, *b = x0 + n,
+         *xt = b + 2 * (size_t)n, *ft = xt + n, *sv = ft + n;
+  for (int i = 0; i < n; i++) D[i] = scale && scale[i] > 0 && isfinite(scale[i]) ? scale[i] : 1.0;
+  memcpy(x0, x, (size_t)n * sizeof *x);
+  eq_ctx e = {ode, t, 0, -1};
+  double *s = NULL, *work = NULL;
+  lapack_int *iwork = NULL;
+  const char *why = NULL;
+  if (eq_f(&e, x, f)) {
+    why = "the right-hand side cannot be evaluated at the initial guess";
+    goto fail;
+  }
+  if (max_abs(f, n) <= ftol) goto ok;
+  for (int iter = 0; iter < 60; iter++) {
+    memset(J, 0, nn * sizeof *J);
+    if (ode->jac(t, x, J, ode->ud) || first_nonfinite(J, n * n) >= 0) {
+      why = "the Jacobian cannot be evaluated";
+      goto fail;
+    }
+    for (int j = 0; j < n; j++)
+      for (int i = 0; i < n; i++) Js[(size_t)i + (size_t)j * n] = D[i] * J[(size_t)i + (size_t)j * n] / D[j];
+    if (iter == 0) {
+      if ((rc = left_null(n, Js, U, &k, sv))) {
+        why = rc == BG_ENOMEM ? "out of memory" : "the singular value decomposition did not converge";
+        goto fail;
+      }
+      if (k == 0) {   /* regular: the ordinary solver (KINSOL) */
+        bg_free(mem);
+        return bg_ode_equilibrium(ode, t, x, ftol, err, errlen);
+      }
+      m = n + k;
+      /* workspace for dgelsd on an m x n system */
+      double q = 0, dummy = 0;
+      lapack_int qi = 0, r = 0;
+      LAPACKE_dgelsd_work(LAPACK_COL_MAJOR, m, n, 1, &dummy, m, &dummy, m, &dummy, RCOND, &r, &q, -1, &qi);
+      s = bg_malloc(((size_t)n + 1) * sizeof *s);
+      work = bg_malloc(((size_t)q + 1) * sizeof *work);
+      iwork = bg_malloc(((size_t)qi + 32 * (size_t)n + 64) * sizeof *iwork);
+      if (!s || !work || !iwork) {
+        why = "out of memory";
+        goto fail;
+      }
+    }
+    /* A = [Js; U^T] (m x n), b = [-D f; U^T D (x0 - x)] */
+    for (int j = 0; j < n; j++) {
+      for (int i = 0; i < n; i++) A[(size_t)i + (size_t)j * m] = Js[(size_t)i + (size_t)j * n];
+      for (int c = 0; c < k; c++) A[(size_t)(n + c) + (size_t)j * m] = U[(size_t)j + (size_t)c * n];
+    }
+    for (int i = 0; i < n; i++) b[i] = -D[i] * f[i];
+    for (int c = 0; c < k; c++) {
+      double acc = 0;
+      for (int j = 0; j < n; j++) acc += U[(size_t)j + (size_t)c * n] * D[j] * (x0[j] - x[j]);
+      b[n + c] = acc;
+    }
+    double q = 0, dummy = 0;
+    lapack_int qi = 0, r = 0;
+    LAPACKE_dgelsd_work(LAPACK_COL_MAJOR, m, n, 1, &dummy, m, &dummy, m, &dummy, RCOND, &r, &q, -1, &qi);
+    lapack_int info = LAPACKE_dgelsd_work(LAPACK_COL_MAJOR, m, n, 1, A, m, b, m, s, RCOND, &r, work, (lapack_int)q, iwork);
+    if (info != 0) {
+      why = "the least-squares step failed";
+      goto fail;
+    }
+    /* damped step in x = D^-1 y */
+    double f0 = 0;
+    for (int i = 0; i < n; i++) f0 += D[i] * D[i] * f[i] * f[i];
+    double lambda = 1;
+    int accepted = 0;
+    for (int ls = 0; ls < 30; ls++, lambda *= 0.5) {
+      for (int i = 0; i < n; i++) xt[i] = x[i] + lambda * b[i] / D[i];
+      if (eq_f(&e, xt, ft)) continue;
+      double f1 = 0;
+      for (int i = 0; i < n; i++) f1 += D[i] * D[i] * ft[i] * ft[i];
+      if (f1 < f0 || max_abs(ft, n) <= ftol) {
+        accepted = 1;
+        break;
+      }
+    }
+    if (!accepted) {
+      why = "no Newton step reduces the residual";
+      goto fail;
+    }
+    memcpy(x, xt, (size_t)n * sizeof *x);
+    memcpy(f, ft, (size_t)n * sizeof *f);
+    if (max_abs(f, n) <= ftol) goto ok;
+    double step = 0, size = 0;
+    for (int i = 0; i < n; i++) {
+      step = fmax(step, fabs(lambda * b[i]));
+      size = fmax(size, fabs(D[i] * x[i]));
+    }
+    if (step <= 1e-13 * (1 + size)) {
+      /* converged to rounding: accept if the scaled residual is at rounding level too */
+      double fs = 0, js = 0;
+      for (int i = 0; i < n; i++) fs = fmax(fs, fabs(D[i] * f[i]));
+      for (size_t i = 0; i < nn; i++) js = fmax(js, fabs(Js[i]));
+      if (fs <= 1e-9 * (1 + js * size)) goto ok;
+      why = "the Newton iteration stalled";
+      goto fail;
+    }
+  }
+  why = "no convergence in 60 Newton iterations";
+fail:
+  memcpy(x, x0, (size_t)n * sizeof *x);
+  {
+    double *score = ft;
+    eq_f(&e, x0, f);
+    eq_report(&e, f, score, why, err, errlen);
+  }
+  bg_free(mem); bg_free(s); bg_free(work); bg_free(iwork);
+  return BG_ESOLVER;
+ok:
+  bg_free(mem); bg_free(s); bg_free(work); bg_free(iwork);
+  return 0;
+}

@@ -58,6 +58,14 @@ int bg_integrator_run(bg_integrator *it, double t0, double *x, double t_end, dou
 ** Converged when max |f_i| <= ftol (default 1e-9 when <= 0). */
 int bg_ode_equilibrium(const bg_ode *ode, double t, double *x, double ftol, char *err, size_t errlen);
 
+/* The same, keeping the linear invariants of the system: where the Jacobian at the initial
+** guess is singular, its left null vectors c (c^T f = 0 for all x: dependent storage, conserved
+** momenta) fix c^T x at its initial value, so the equilibrium is the one the dynamics reach from
+** x.  scale[n] (may be NULL) are positive state weights (sqrt of the energy Hessian's diagonal)
+** that make the rank decision scale-free.  Needs ode->jac. */
+int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const double *scale, double ftol,
+                              char *err, size_t errlen);
+
 /* Eigenvalues of the real n x n column-major matrix A (LAPACK dgeev); A is not modified.
 ** re[n], im[n] receive the eigenvalues sorted by increasing |lambda|, conjugate pairs adjacent
 ** with the positive imaginary part first.  If vr is not NULL it receives the right eigenvectors

@@ -1,0 +1,332 @@
+/*
+** ctba_modes.c -- natural modes of the vehicle at speed, each named by its dominant motion.
+**
+** The vehicle (vehicle.bg) is put in straight running at the requested speed (parameter U0,
+** steer input held at zero), its equilibrium is solved from the model's initial state, and the
+** Jacobian there is decomposed by the engine (bg_model_modes: eigenvalues and LAPACK-packed
+** right eigenvectors).  A mode is named by where its energy sits: each state's share is
+** |v_i|^2 w_i (w = bg_model_energy_weights, the stored-energy Hessian diagonal; for a complex
+** pair |v_i|^2 = re^2 + im^2 over the two packed columns).  States are grouped into motions by
+** a table of element-name patterns (MOTIONS below, fnmatch syntax on the state name without its
+** p_/q_ prefix), so a restructured model file only needs a new row, not new code.  The name
+** comes from the kinetic (momentum) shares, which say which mass moves; the displacement rows
+** of the table (springs, placed with the masses they connect) are used only when a mode has
+** almost no kinetic energy.  Each conjugate pair is listed once (positive imaginary part);
+** real eigenvalues are "... (overdamped)", and |lambda| below a small threshold is a static
+** mode: a free speed (rigid longitudinal motion) or a redundant displacement.
+**
+** Units: re, im in 1/s; freq_hz = |lambda|/(2 pi) (undamped natural frequency) for a pair, 0
+** for a real eigenvalue; damping ratio = -re/|lambda|.  The array returned by ctba_modes_run
+** is allocated with bg_malloc and freed by the caller with bg_free.
+*/
+#include "ctba.h"
+#include "ctba_out.h"
+#include "bg_mem.h"
+
+#include <fnmatch.h>
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+
+/* Motions a mode can be named after: id, display name. */
+#define CTBA_MOTION_LIST(X)                        \
+  X(BOUNCE, "body bounce")                         \
+  X(ROLL, "roll")                                  \
+  X(YAW, "yaw/sideslip")                           \
+  X(SPEED, "longitudinal (speed)")                 \
+  X(HOP_F, "wheel hop front")                      \
+  X(HOP_R, "wheel hop rear")                       \
+  X(CAMBER, "arm camber rotation")                 \
+  X(TOE, "arm toe rotation")                       \
+  X(SPIN, "wheel spin")                            \
+  X(BEAM, "twist-beam deflection")                 \
+  X(OTHER, "other")
+
+typedef enum {
+#define X(id, name) MOT_##id,
+  CTBA_MOTION_LIST(X)
+#undef X
+  MOT_N
+} motion;
+
+static const char *const motion_name[] = {
+#define X(id, name) name,
+    CTBA_MOTION_LIST(X)
+#undef X
+};
+
+/* Element-name patterns -> motion; first match wins.  Momentum rows name the moving mass;
+** displacement rows put each compliance with the mass it carries (tyres with the wheel, arm
+** bushings with the arm rotation they resist, springs with the unsprung side). */
+static const struct {
+  const char *pattern;
+  motion mot;
+} MOTIONS[] = {
+    /* sprung mass */
+    {"body.I_W", MOT_BOUNCE},
+    {"body.I_wx", MOT_ROLL},
+    {"body.I_V", MOT_YAW},
+    {"body.I_wz", MOT_YAW},
+    {"body.I_U", MOT_SPEED},
+    /* front corners: unsprung mass, tyre, spring / bar */
+    {"front.us_*", MOT_HOP_F},
+    {"front.t_*", MOT_HOP_F},
+    {"front.s_*", MOT_HOP_F},
+    {"front.susp*", MOT_HOP_F},
+    {"front.trb*", MOT_ROLL},
+    /* rear axle: wheel centres, tyres, arms, spin, beam and bushings */
+    {"rear.us_*", MOT_HOP_R},
+    {"rear.t_*", MOT_HOP_R},
+    {"rear.s_*", MOT_HOP_R},
+    {"rear.wx_*", MOT_CAMBER},
+    {"rear.tx_*", MOT_CAMBER},
+    {"rear.wy_*", MOT_TOE},
+    {"rear.wz_*", MOT_TOE},
+    {"rear.tz_*", MOT_TOE},
+    {"rear.beam_s*", MOT_TOE},
+    {"rear.w_*", MOT_SPIN},
+    {"rear.trb*", MOT_BEAM},
+    {"rear.beam*", MOT_BEAM},
+    {"rear.z_*", MOT_BEAM},
+    {"rear.x_*", MOT_BEAM},
+};
+
+/* Which corners' wheel-hop states to compare for in-phase / anti-phase (left, right). */
+static const struct {
+  motion mot;
+  const char *left, *right;
+} HOP_PAIRS[] = {
+    {MOT_HOP_F, "front.us_l", "front.us_r"},
+    {MOT_HOP_R, "rear.us_l", "rear.us_r"},
+};
+
+#define STATIC_ABS 1e-6      /* |lambda| [1/s] below this is a static mode */
+#define STATIC_REL 1e-9      /* ... or below this times the largest |lambda| */
+#define KINETIC_MIN 0.05     /* kinetic share below this: name from all the energy */
+#define SECOND_SHARE 0.30    /* a second motion above this share is named too */
+
+static motion motion_of(const char *state) {
+  const char *elem = state;
+  if ((state[0] == 'p' || state[0] == 'q') && state[1] == '_') elem = state + 2;
+  for (size_t k = 0; k < sizeof MOTIONS / sizeof MOTIONS[0]; k++)
+    if (fnmatch(MOTIONS[k].pattern, elem, 0) == 0) return MOTIONS[k].mot;
+  return MOT_OTHER;
+}
+
+static int is_momentum(const char *state) { return state[0] == 'p' && state[1] == '_'; }
+
+/* Relative phase of two eigenvector components: +1 in phase, -1 anti-phase, 0 unknown. */
+static int phase_sign(const double *vr, int n, int col, int paired, int i, int j) {
+  double ar = vr[i + (size_t)col * n], br = vr[j + (size_t)col * n];
+  double ai = paired ? vr[i + (size_t)(col + 1) * n] : 0, bi = paired ? vr[j + (size_t)(col + 1) * n] : 0;
+  double dot = ar * br + ai * bi;   /* Re(a conj(b)) */
+  double mag = hypot(ar, ai) * hypot(br, bi);
+  if (!(mag > 0)) return 0;
+  return dot > 0.5 * mag ? 1 : dot < -0.5 * mag ? -1 : 0;
+}
+
+/* Name the mode in column col (paired: col, col+1 hold re, im) from its energy shares. */
+static void name_mode(const bg_model *m, const double *vr, const double *w, const motion *mot, int n, int col,
+                      int paired, int is_static, char *out, size_t outlen) {
+  double kin[MOT_N] = {0}, all[MOT_N] = {0}, ktot = 0, atot = 0;
+  for (int i = 0; i < n; i++) {
+    double re = vr[i + (size_t)col * n], im = paired ? vr[i + (size_t)(col + 1) * n] : 0;
+    double e = (re * re + im * im) * fabs(w[i]);
+    all[mot[i]] += e;
+    atot += e;
+    if (is_momentum(bg_model_state_name(m, i))) {
+      kin[mot[i]] += e;
+      ktot += e;
+    }
+  }
+  const double *share = (ktot > KINETIC_MIN * atot && ktot > 0) ? kin : all;
+  double tot = share == kin ? ktot : atot;
+  if (is_static) {
+    int speed = tot > 0 && (share[MOT_SPEED] + share[MOT_SPIN]) > 0.5 * tot;
+    snprintf(out, outlen, "static: %s", speed ? "free speed" : "redundant displacement");
+    return;
+  }
+  int best = MOT_OTHER, second = -1;
+  for (int k = 0; k < MOT_N; k++)
+    if (share[k] > share[best] || (best == MOT_OTHER && share[k] >= share[best] && k != MOT_OTHER)) best = k;
+  for (int k = 0; k < MOT_N; k++)
+    if (k != best && (second < 0 || share[k] > share[second])) second = k;
+  char buf[64];
+  snprintf(buf, sizeof buf, "%s", motion_name[best]);
+  for (size_t h = 0; h < sizeof HOP_PAIRS / sizeof HOP_PAIRS[0]; h++) {
+    if (HOP_PAIRS[h].mot != (motion)best) continue;
+    int il = bg_model_state_index(m, "p_" == NULL ? "" : HOP_PAIRS[h].left);
+    char nl[80], nr[80];
+    snprintf(nl, sizeof nl, "p_%s", HOP_PAIRS[h].left);
+    snprintf(nr, sizeof nr, "p_%s", HOP_PAIRS[h].right);
+    il = bg_model_state_index(m, nl);
+    int ir = bg_model_state_index(m, nr);
+    if (il < 0 || ir < 0) break;
+    int s = phase_sign(vr, n, col, paired, il, ir);
+    if (s) {
+      size_t len = strlen(buf);
+      snprintf(buf + len, sizeof buf - len, s > 0 ? ", in phase" : ", anti-phase");
+    }
+  }
+  if (second >= 0 && tot > 0 && share[second] > SECOND_SHARE * tot && second != MOT_OTHER) {
+    size_t len = strlen(buf);
+    snprintf(buf + len, sizeof buf - len, " + %s", motion_name[second]);
+  }
+  if (!paired) {
+    size_t len = strlen(buf);
+    snprintf(buf + len, sizeof buf - len, " (overdamped)");
+  }
+  snprintf(out, outlen, "%s", buf);
+}
+
+int ctba_modes_run(const ctba_ctx *ctx, double speed_kph, ctba_mode **modes, int *nmodes, char *err, size_t errlen) {
+  *modes = NULL;
+  *nmodes = 0;
+  if (!(speed_kph >= 0) || !isfinite(speed_kph)) {
+    snprintf(err, errlen, "the speed must be a non-negative number of km/h (got %g)", speed_kph);
+    return BG_EARG;
+  }
+  bg_model *m;
+  int rc = ctba_build(ctx, "vehicle.bg", &m, err, errlen);
+  if (rc) return rc;
+  int n = bg_model_nstates(m);
+  size_t nn = (size_t)n;
+  double *x = bg_calloc(nn * (nn + 5) + 1, sizeof(double));
+  motion *mot = bg_calloc(nn + 1, sizeof *mot);
+  ctba_mode *out = bg_calloc(nn + 1, sizeof *out);
+  if (!x || !mot || !out) {
+    snprintf(err, errlen, "out of memory");
+    rc = BG_ENOMEM;
+    goto done;
+  }
+  double *re = x + nn, *im = re + nn, *w = im + nn, *vr = w + nn;
+  int iu = bg_model_param_index(m, "U0");
+  if (iu < 0) {
+    snprintf(err, errlen, "the vehicle model has no parameter 'U0' (initial forward speed)");
+    rc = BG_ENAME;
+    goto done;
+  }
+  if ((rc = bg_model_set_param(m, iu, speed_kph / 3.6))) goto engine_error;
+  int id = ctba_in_index(m, "delta", err, errlen);
+  if (id < 0) {
+    rc = BG_ENAME;
+    goto done;
+  }
+  if ((rc = bg_model_set_input_value(m, id, 0.0))) goto engine_error;
+  if ((rc = bg_model_initial_state(m, x))) goto engine_error;
+  if ((rc = bg_model_equilibrium(m, 0.0, x))) {
+    snprintf(err, errlen, "no straight-running equilibrium at %g km/h: %s", speed_kph, bg_model_errmsg(m));
+    goto done;
+  }
+  if ((rc = bg_model_modes(m, 0.0, x, re, im, vr))) goto engine_error;
+  if ((rc = bg_model_energy_weights(m, w))) goto engine_error;
+  for (int i = 0; i < n; i++) mot[i] = motion_of(bg_model_state_name(m, i));
+  double lmax = 0;
+  for (int j = 0; j < n; j++) lmax = fmax(lmax, hypot(re[j], im[j]));
+  int k = 0;
+  for (int j = 0; j < n; j++) {
+    int paired = im[j] != 0 && j + 1 < n;
+    double mag = hypot(re[j], im[j]);
+    int is_static = mag < STATIC_ABS || mag < STATIC_REL * lmax;
+    ctba_mode *md = &out[k++];
+    md->re = re[j];
+    md->im = paired ? fabs(im[j]) : 0;
+    md->freq_hz = paired ? mag / (2 * M_PI) : 0;
+    md->zeta = mag > 0 ? -re[j] / mag : 0;
+    name_mode(m, vr, w, mot, n, j, paired, is_static, md->name, sizeof md->name);
+    if (paired) j++;
+  }
+  *modes = out;
+  *nmodes = k;
+  out = NULL;
+  rc = 0;
+  goto done;
+engine_error:
+  snprintf(err, errlen, "%s", bg_model_errmsg(m));
+done:
+  bg_free(out);
+  bg_free(mot);
+  bg_free(x);
+  bg_model_free(&m);
+  return rc;
+}
+
+/* ---- the `ctba modes` command -------------------------------------------------------------- */
+
+static void print_table(FILE *f, double speed_kph, const ctba_mode *md, int nm) {
+  fprintf(f, "modes of the vehicle in straight running at %g km/h (each conjugate pair once)\n", speed_kph);
+  fprintf(f, "  %-46s %12s %12s %10s %8s\n", "mode", "re [1/s]", "im [1/s]", "f_n [Hz]", "zeta");
+  for (int k = 0; k < nm; k++) {
+    if (md[k].im > 0)
+      fprintf(f, "  %-46s %12.4f %12.4f %10.3f %8.3f\n", md[k].name, md[k].re, md[k].im, md[k].freq_hz, md[k].zeta);
+    else
+      fprintf(f, "  %-46s %12.4f %12s %10s %8s\n", md[k].name, md[k].re, "-", "-", "-");
+  }
+}
+
+/* JSON for one mode list (shared with the report through the same field names). */
+static void json_modes(ctba_json *j, const ctba_mode *md, int nm) {
+  ctba_json_begin_array(j);
+  for (int k = 0; k < nm; k++) {
+    ctba_json_begin_object(j);
+    ctba_json_key(j, "name");
+    ctba_json_string(j, md[k].name);
+    ctba_json_key(j, "re");
+    ctba_json_number(j, md[k].re);
+    ctba_json_key(j, "im");
+    ctba_json_number(j, md[k].im);
+    ctba_json_key(j, "freq_hz");
+    ctba_json_number(j, md[k].freq_hz);
+    ctba_json_key(j, "damping_ratio");
+    ctba_json_number(j, md[k].zeta);
+    ctba_json_end_object(j);
+  }
+  ctba_json_end_array(j);
+}
+
+int ctba_cmd_modes(ctba_ctx *ctx, int argc, char **argv) {
+  double speed = 65.0;
+  for (int i = 0; i < argc; i++) {
+    if (!strcmp(argv[i], "--speed") && i + 1 < argc) {
+      char *end;
+      speed = strtod(argv[++i], &end);
+      if (end == argv[i] || *end || !(speed >= 0)) {
+        fprintf(stderr, "ctba: error: --speed needs a non-negative number of km/h, not '%s'\n", argv[i]);
+        return 2;
+      }
+    } else {
+      fprintf(stderr, "ctba: error: unknown argument '%s' (modes takes --speed KPH)\n", argv[i]);
+      return 2;
+    }
+  }
+  ctba_mode *md;
+  int nm;
+  char err[1024];
+  if (ctba_modes_run(ctx, speed, &md, &nm, err, sizeof err)) {
+    fprintf(stderr, "ctba: error: %s\n", err);
+    return 1;
+  }
+  int rc = 0;
+  if (ctx->json) {
+    ctba_json *j = ctba_json_new_stream(stdout);
+    if (!j) rc = 1;
+    else {
+      ctba_json_begin_object(j);
+      ctba_json_key(j, "speed_kph");
+      ctba_json_number(j, speed);
+      ctba_json_key(j, "modes");
+      json_modes(j, md, nm);
+      ctba_json_end_object(j);
+      if (ctba_json_finish(j)) {
+        fprintf(stderr, "ctba: error: %s\n", ctba_json_errmsg(j));
+        rc = 1;
+      }
+      ctba_json_free(&j);
+    }
+  } else {
+    print_table(stdout, speed, md, nm);
+  }
+  bg_free(md);
+  return rc;
+}
