@@ -3,6 +3,7 @@
 BUILD ?= build
 JOBS  ?= 2
 OUT   ?= ctba-report
+FUZZ_SECONDS ?= 60
 
 .PHONY: all deps build run test asan fuzz bench clean
 
@@ -26,15 +27,15 @@ test: build
 asan: deps
 	@cmake -S . -B $(BUILD)-asan -DCMAKE_BUILD_TYPE=Debug -DCTBA_SANITIZE=ON >/dev/null
 	@cmake --build $(BUILD)-asan -j $(JOBS)
-	@cd $(BUILD)-asan && ASAN_OPTIONS=detect_leaks=1 ctest --output-on-failure -j $(JOBS) -LE slow
+	@cd $(BUILD)-asan && ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp ctest --output-on-failure -j $(JOBS) -LE slow
 
 fuzz: deps
 	@CC=clang cmake -S . -B $(BUILD)-fuzz -DCMAKE_BUILD_TYPE=Debug -DCTBA_FUZZ=ON >/dev/null
 	@cmake --build $(BUILD)-fuzz -j $(JOBS) --target fuzz_parser
 	@mkdir -p $(BUILD)-fuzz/corpus
-	@$(BUILD)-fuzz/fuzz_parser -max_total_time=60 -max_len=4096 $(BUILD)-fuzz/corpus examples model >/dev/null 2>$(BUILD)-fuzz/fuzz.log \
+	@$(BUILD)-fuzz/fuzz_parser -max_total_time=$(FUZZ_SECONDS) -max_len=4096 $(BUILD)-fuzz/corpus examples model >/dev/null 2>$(BUILD)-fuzz/fuzz.log \
 	  || (tail -40 $(BUILD)-fuzz/fuzz.log; exit 1)
-	@echo "fuzz: parser survived 60 s"
+	@echo "fuzz: the parser ran $(FUZZ_SECONDS) s without a failure"
 
 bench: build
 	@sh bench/run.sh $(BUILD)

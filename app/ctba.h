@@ -89,21 +89,62 @@ void ctba_kc_result_free(ctba_kc_result *r);
 /* Step steer (ctba_dyn.c). */
 typedef struct {
   double speed_kph;          /* 65 */
-  double steer_deg;          /* 3, front road-wheel angle, to the left */
-  double ramp_s;             /* 0.1: duration of the steering ramp */
+  double steer_deg;          /* 3, front road-wheel angle, to the left (negative: right) */
+  double ramp_s;             /* 0.1: duration of the steering ramp (0: a true step) */
   double t_step_s;           /* 0.5: time the ramp starts */
   double t_end_s;            /* 4 */
+  double speed_gain;         /* 1500 N m s/m: speed controller (model param speed_gain); 0 = free */
+  double dt_out_s;           /* 0.005: sample interval of the time histories */
+  double rtol, atol;         /* integrator tolerances: 1e-5, 1e-7 (see docs/dynamics.md) */
 } ctba_step_opts;
 void ctba_step_opts_default(ctba_step_opts *o);
 
 typedef struct {
   ctba_table *hist;          /* time histories; owned */
-  ctba_metric metrics[CTBA_MAX_METRICS];   /* ISO 7401 metrics */
+  ctba_metric metrics[CTBA_MAX_METRICS];   /* ISO 7401 metrics, the JSON keys of docs/dynamics.md */
   int nmetrics;
+  /* how the run went (not ISO metrics): */
+  int settled;               /* yaw rate and lateral acceleration steady over the last 0.5 s */
+  double speed_dev_max_kph;  /* max |U - U0| over the run */
+  double drive_torque_ss_Nm; /* steady drive torque per rear wheel from the speed controller */
+  double drive_torque_max_Nm;/* max |drive torque| per rear wheel */
 } ctba_step_result;
 
 int ctba_step_steer_run(const ctba_ctx *ctx, const ctba_step_opts *o, ctba_step_result *res, char *err, size_t errlen);
-void ctba_step_result_free(ctba_step_result *r);
+/* The same on a compiled vehicle composition m with the parameters already pushed (benchmarks,
+** tests that reuse one model).  m's U0, speed_gain and inputs are changed. */
+int ctba_step_steer_sim(bg_model *m, const ctba_step_opts *o, ctba_step_result *res, char *err, size_t errlen);
+void ctba_step_result_free(ctba_step_result *r);   /* accepts NULL; frees hist */
+/* Look up a metric by JSON key: its value, or NaN. */
+double ctba_step_metric(const ctba_step_result *r, const char *key);
+typedef struct ctba_json ctba_json;     /* ctba_out.h */
+/* Write the time histories (DIR/step_steer.csv, .mat), the figures (step_steer.png/.svg,
+** step_steer_tyres.png/.svg) and, when json is not NULL, the members "metrics", "run" and
+** "files" into json's currently open object. */
+int ctba_step_write(const ctba_step_result *r, const char *dir, ctba_json *json, char *err, size_t errlen);
+
+/* ISO 7401 analysis of one response channel y(t), n samples: t0 is the instant the input
+** reaches 50 % of its final value; steady = mean over [t_end - 0.5 s, t_end]; response time =
+** first 90 % crossing after t0 (linear interpolation); peak = first local maximum beyond 90 %
+** (parabolic refinement), NaN times when there is none (then overshoot 0).  Signs are handled
+** (a negative steady state is analysed as -y).  settled: max deviation from steady over the
+** averaging window below 2 % of |steady|. */
+typedef struct {
+  double steady, response_time, peak_time, peak, overshoot_pct;
+  int settled;
+} ctba_response;
+int ctba_response_analyse(const double *t, const double *y, size_t n, double t0, ctba_response *r);
+
+/* Scenarios (docs/dynamics.md): a line-based file of speed, road, steer and torque inputs. */
+typedef struct ctba_scenario ctba_scenario;
+/* Parse a file; errors read "FILE:LINE:COL: error: ..." (status BG_ESYNTAX, BG_EUNIT, BG_EIO,
+** BG_EVALUE).  *out is the caller's (ctba_scenario_free). */
+int ctba_scenario_load(const char *path, ctba_scenario **out, char *err, size_t errlen);
+void ctba_scenario_free(ctba_scenario **s);            /* accepts NULL; clears *s */
+/* Simulate; *hist receives the time histories (caller's, ctba_table_free).  show_progress: draw
+** a progress bar on stderr when it is a terminal. */
+int ctba_scenario_run(const ctba_ctx *ctx, const ctba_scenario *s, int show_progress, ctba_table **hist,
+                      char *err, size_t errlen);
 
 /* Modes (ctba_modes.c): eigenvalues of the vehicle linearised at speed, each named by the
 ** motion that holds most of its energy ("body bounce", "roll", "wheel hop front", ...). */

@@ -143,7 +143,15 @@ static void name_mode(const bg_model *m, const double *vr, const double *w, cons
   const double *share = (ktot > KINETIC_MIN * atot && ktot > 0) ? kin : all;
   double tot = share == kin ? ktot : atot;
   if (is_static) {
-    int speed = tot > 0 && (share[MOT_SPEED] + share[MOT_SPIN]) > 0.5 * tot;
+    /* a rigid motion has a momentum as its largest component; a redundant set of springs
+    ** has only displacements */
+    int big = 0;
+    double vmax = -1;
+    for (int i = 0; i < n; i++) {
+      double v = fabs(vr[i + (size_t)col * n]);
+      if (v > vmax) vmax = v, big = i;
+    }
+    int speed = is_momentum(bg_model_state_name(m, big)) && (mot[big] == MOT_SPEED || mot[big] == MOT_SPIN);
     snprintf(out, outlen, "static: %s", speed ? "free speed" : "redundant displacement");
     return;
   }
@@ -156,11 +164,10 @@ static void name_mode(const bg_model *m, const double *vr, const double *w, cons
   snprintf(buf, sizeof buf, "%s", motion_name[best]);
   for (size_t h = 0; h < sizeof HOP_PAIRS / sizeof HOP_PAIRS[0]; h++) {
     if (HOP_PAIRS[h].mot != (motion)best) continue;
-    int il = bg_model_state_index(m, "p_" == NULL ? "" : HOP_PAIRS[h].left);
     char nl[80], nr[80];
     snprintf(nl, sizeof nl, "p_%s", HOP_PAIRS[h].left);
     snprintf(nr, sizeof nr, "p_%s", HOP_PAIRS[h].right);
-    il = bg_model_state_index(m, nl);
+    int il = bg_model_state_index(m, nl);
     int ir = bg_model_state_index(m, nr);
     if (il < 0 || ir < 0) break;
     int s = phase_sign(vr, n, col, paired, il, ir);
@@ -232,7 +239,7 @@ int ctba_modes_run(const ctba_ctx *ctx, double speed_kph, ctba_mode **modes, int
     ctba_mode *md = &out[k++];
     md->re = re[j];
     md->im = paired ? fabs(im[j]) : 0;
-    md->freq_hz = paired ? mag / (2 * M_PI) : 0;
+    md->freq_hz = paired ? mag / (2 * 3.14159265358979323846) : 0;
     md->zeta = mag > 0 ? -re[j] / mag : 0;
     name_mode(m, vr, w, mot, n, j, paired, is_static, md->name, sizeof md->name);
     if (paired) j++;

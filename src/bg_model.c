@@ -85,7 +85,7 @@ void bg_model_free(bg_model **mp) {
   bg_free(m->outputs);
   for (int i = 0; i < m->nproblems; i++) bg_free(m->problems[i].text);
   bg_free(m->problems);
-  for (int i = 0; i < m->nx; i++) bg_free(m->xname[i]);
+  for (int i = 0; m->xname && m->xname[i]; i++) bg_free(m->xname[i]);   /* NULL-terminated */
   bg_free(m->xname);
   bg_free(m->xnode);
   bg_free(m->xport);

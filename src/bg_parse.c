@@ -38,6 +38,11 @@ static int perr(bg_parser *P, const bg_loc *loc, const char *fmt, ...) {
   return P->status;
 }
 
+static int poom(bg_parser *P) {
+  if (P->status == 0) P->status = bg_error(P->m, BG_ENOMEM, NULL, "out of memory");
+  return P->status;
+}
+
 /* "near 'token'" text of the current token */
 static const char *near(bg_parser *P, char *buf, size_t n) {
   switch (TOK.kind) {
@@ -302,7 +307,7 @@ static int stmt_valued(bg_parser *P, bg_stmt *s, int with_unit) {
   s->unit_loc = TOK.loc;
   if (with_unit) {
     s->unit = bg_lex_rest_of_line(&P->lx);
-    if (!s->unit) return perr(P, NULL, "out of memory");
+    if (!s->unit) return poom(P);
   }
   return end_of_stmt(P);
 }
@@ -329,7 +334,7 @@ static int matrix(bg_parser *P, bg_stmt *s) {
     if (!e) return P->status;
     if (bg_grow((void **)&s->matrix, &cap, n + 1, sizeof *s->matrix)) {
       bg_ax_free(e);
-      return perr(P, NULL, "out of memory");
+      return poom(P);
     }
     s->matrix[n++] = e;
     s->rows = 1;     /* provisional, so bg_stmts_free releases every entry on an error */
@@ -450,7 +455,7 @@ static int stmt_bond(bg_parser *P, bg_stmt *s) {
   bg_lex_next(&P->lx);
   int cap = 0;
   for (;;) {
-    if (bg_grow((void **)&s->ends, &cap, s->nends + 1, sizeof *s->ends)) return perr(P, NULL, "out of memory");
+    if (bg_grow((void **)&s->ends, &cap, s->nends + 1, sizeof *s->ends)) return poom(P);
     bg_endpoint *ep = &s->ends[s->nends];
     memset(ep, 0, sizeof *ep);
     if (endpoint(P, ep)) return P->status;
@@ -485,7 +490,7 @@ static int stmt_use(bg_parser *P, bg_stmt *s) {
     bg_lex_next(&P->lx);
     int cap = 0;
     while (!is_op(P, ')')) {
-      if (bg_grow((void **)&s->args, &cap, s->nargs + 1, sizeof *s->args)) return perr(P, NULL, "out of memory");
+      if (bg_grow((void **)&s->args, &cap, s->nargs + 1, sizeof *s->args)) return poom(P);
       bg_arg *a = &s->args[s->nargs];
       memset(a, 0, sizeof *a);
       if (need_name(P, "a parameter name", &a->name, &a->loc)) return P->status;
@@ -509,7 +514,7 @@ static int add_subsys(bg_parser *P, bg_subsys *sub) {
     if (strcmp(m->subs[i]->name, sub->name) == 0)
       return perr(P, &sub->loc, "subsystem '%s' is defined twice (first at %s:%d:%d)", sub->name,
                   m->subs[i]->loc.file, m->subs[i]->loc.line, m->subs[i]->loc.col);
-  if (bg_grow((void **)&m->subs, &m->capsubs, m->nsubs + 1, sizeof *m->subs)) return perr(P, NULL, "out of memory");
+  if (bg_grow((void **)&m->subs, &m->capsubs, m->nsubs + 1, sizeof *m->subs)) return poom(P);
   m->subs[m->nsubs++] = sub;
   return 0;
 }
@@ -519,7 +524,7 @@ static int stmt_subsystem(bg_parser *P) {
   bg_loc loc = TOK.loc;
   bg_lex_next(&P->lx);
   bg_subsys *sub = bg_calloc(1, sizeof *sub);
-  if (!sub) return perr(P, NULL, "out of memory");
+  if (!sub) return poom(P);
   sub->loc = loc;
   if (need_name(P, "a subsystem name", &sub->name, &sub->loc) || end_of_stmt(P)) {
     bg_free(sub->name);
