@@ -82,9 +82,33 @@ typedef struct {
   int nmetrics;
 } ctba_kc_result;
 
-/* Run one test with steps load steps (50 when <= 0) on the K&C rig. */
+/* Run one test with steps load steps (50 when <= 0; steps + 1 rows from the unloaded end) on
+** the K&C rig.  res is the caller's: ctba_kc_result_free.  Metric definitions: docs/kc.md. */
 int ctba_kc_run(const ctba_ctx *ctx, ctba_kc_test test, int steps, ctba_kc_result *res, char *err, size_t errlen);
-void ctba_kc_result_free(ctba_kc_result *r);
+void ctba_kc_result_free(ctba_kc_result *r);   /* accepts NULL; frees curves */
+/* A metric by JSON key ("wheel_rate_N_per_mm", "compliance_steer_deg_per_kN.left"), or NaN. */
+double ctba_kc_metric(const ctba_kc_result *r, const char *key);
+
+/* The rig compiled once (rig.bg with ctx's parameters, static equilibrium solved) and reused
+** by any number of tests: each load step only sets the pad inputs and solves the equilibrium.
+** range_scale multiplies the nominal load range of docs/kc.md (<= 0: 1).  Free with
+** ctba_kc_rig_free (accepts NULL, clears the pointer). */
+typedef struct ctba_kc_rig ctba_kc_rig;
+int ctba_kc_rig_new(const ctba_ctx *ctx, ctba_kc_rig **rig, char *err, size_t errlen);
+void ctba_kc_rig_free(ctba_kc_rig **rig);
+int ctba_kc_rig_run(ctba_kc_rig *rig, ctba_kc_test test, int steps, double range_scale, ctba_kc_result *res, char *err, size_t errlen);
+/* ntests tests on one rig into res[0..ntests); on failure every res[i] is left empty. */
+int ctba_kc_run_tests(const ctba_ctx *ctx, const ctba_kc_test *tests, int ntests, int steps, double range_scale, ctba_kc_result *res, char *err, size_t errlen);
+
+/* Write the results of nres tests: into dir (when not NULL; created) kc_KEY.csv (curves),
+** kc_KEY.png and .svg (toe and camber vs load, as the paper's Fig. 8) and kc.json; with
+** measured_csv (the format of docs/kc.md) also the measured markers on the plots and
+** kc_comparison.csv.  When json is not NULL the members "bump", ..., "fit_ranges" and (with
+** measured data) "comparison" go into its currently open object; when table is not NULL the
+** metrics (and comparison) table is printed there.  The measured file is checked completely
+** first: a bad file is refused with "FILE:LINE:COL: error: ..." in err and nothing written. */
+typedef struct ctba_json ctba_json;     /* ctba_out.h */
+int ctba_kc_write(const ctba_ctx *ctx, const ctba_kc_result *res, int nres, const char *dir, const char *measured_csv, ctba_json *json, FILE *table, char *err, size_t errlen);
 
 /* Step steer (ctba_dyn.c). */
 typedef struct {

@@ -787,7 +787,7 @@ static int scn_error(const scn_loc *L, int col, int rc, const char *fmt, ...) {
 }
 
 /* "30mm", "2deg", "-300" + separate unit token, "1.0s" -> SI value of the given dimension. */
-static int scn_quantity(const scn_loc *L, const scn_tok *tok, const char *unit_tok, const char *si_unit,
+static int scn_quantity(const scn_loc *L, const scn_tok *tok, const scn_tok *unit_tok, const char *si_unit,
                         const char *what, double *v) {
   const char *s = tok->text;
   const char *eq = strchr(s, '=');
@@ -797,7 +797,7 @@ static int scn_quantity(const scn_loc *L, const scn_tok *tok, const char *unit_t
   double x = strtod(s, &end);
   if (end == s || errno || !isfinite(x))
     return scn_error(L, tok->col + (int)(s - tok->text), BG_ESYNTAX, "%s: expected a number near '%s'", what, s);
-  const char *unit = *end ? end : unit_tok;
+  const char *unit = *end ? end : unit_tok ? unit_tok->text : NULL;
   if (!unit || !*unit) {
     if (strcmp(si_unit, "1"))
       return scn_error(L, tok->col + (int)(end - tok->text), BG_EUNIT, "%s: '%s' needs a unit (%s)", what, tok->text,
@@ -807,7 +807,7 @@ static int scn_quantity(const scn_loc *L, const scn_tok *tok, const char *unit_t
   }
   char uerr[256];
   if (bg_units_to_si(x, unit, si_unit, v, uerr, sizeof uerr))
-    return scn_error(L, *end ? tok->col + (int)(end - tok->text) : tok->col, BG_EUNIT, "%s: bad unit '%s': %s", what,
+    return scn_error(L, *end ? tok->col + (int)(end - tok->text) : unit_tok->col, BG_EUNIT, "%s: bad unit '%s': %s", what,
                      unit, uerr);
   return 0;
 }
@@ -1008,7 +1008,7 @@ static int scn_input_line(ctba_scenario *s, const scn_loc *L, scn_tok *tk, int n
   } else if (!strcmp(kind->text, "step") && !is_road) {
     if (i >= nt) return scn_error(L, kind->col, BG_ESYNTAX, "step: expected a value");
     const scn_tok *val = &tk[i++];
-    const char *ut = i < nt && is_unit_word(tk[i].text) ? tk[i++].text : NULL;
+    const scn_tok *ut = i < nt && is_unit_word(tk[i].text) ? &tk[i++] : NULL;
     int rc = scn_quantity(L, val, ut, is_steer ? "rad" : "N m", is_steer ? "steer angle" : "torque", &t.amp);
     if (rc) return rc;
     for (; i < nt; i++) {
@@ -1115,7 +1115,7 @@ int ctba_scenario_load(const char *path, ctba_scenario **out, char *err, size_t 
         break;
       }
       double v;
-      if ((rc = scn_quantity(&L, &tk[1], nt > 2 ? tk[2].text : NULL, "s", kw, &v))) break;
+      if ((rc = scn_quantity(&L, &tk[1], nt > 2 ? &tk[2] : NULL, "s", kw, &v))) break;
       if (!(v > 0) || (isd && v > 3600) || (!isd && v > 1)) {
         rc = scn_error(&L, tk[1].col, BG_EVALUE, "%s %g s is out of range (%s)", kw, v,
                        isd ? "0 < duration <= 3600 s" : "0 < output <= 1 s");
@@ -1133,7 +1133,7 @@ int ctba_scenario_load(const char *path, ctba_scenario **out, char *err, size_t 
         break;
       }
       int i = 2;
-      const char *ut = i < nt && is_unit_word(tk[i].text) ? tk[i++].text : NULL;
+      const scn_tok *ut = i < nt && is_unit_word(tk[i].text) ? &tk[i++] : NULL;
       if ((rc = scn_quantity(&L, &tk[1], ut, "m/s", "speed", &s->speed))) break;
       if (!(s->speed > 0.5) || s->speed > 100) {
         rc = scn_error(&L, tk[1].col, BG_EVALUE, "speed %g km/h is out of range (1.8 to 360 km/h)", s->speed * KPH);

@@ -126,6 +126,17 @@ static int phase_sign(const double *vr, int n, int col, int paired, int i, int j
   return dot > 0.5 * mag ? 1 : dot < -0.5 * mag ? -1 : 0;
 }
 
+/* Fraction of the vector's norm in the forward-speed and wheel-spin momenta. */
+static double speed_fraction(const bg_model *m, const double *vr, const motion *mot, int n, int col, int paired) {
+  double sp = 0, all = 0;
+  for (int i = 0; i < n; i++) {
+    double re = vr[i + (size_t)col * n], im = paired ? vr[i + (size_t)(col + 1) * n] : 0, e = re * re + im * im;
+    all += e;
+    if (is_momentum(bg_model_state_name(m, i)) && (mot[i] == MOT_SPEED || mot[i] == MOT_SPIN)) sp += e;
+  }
+  return all > 0 ? sp / all : 0;
+}
+
 /* Name the mode in column col (paired: col, col+1 hold re, im) from its energy shares. */
 static void name_mode(const bg_model *m, const double *vr, const double *w, const motion *mot, int n, int col,
                       int paired, int is_static, char *out, size_t outlen) {
@@ -143,16 +154,7 @@ static void name_mode(const bg_model *m, const double *vr, const double *w, cons
   const double *share = (ktot > KINETIC_MIN * atot && ktot > 0) ? kin : all;
   double tot = share == kin ? ktot : atot;
   if (is_static) {
-    /* a rigid motion has a momentum as its largest component; a redundant set of springs
-    ** has only displacements */
-    int big = 0;
-    double vmax = -1;
-    for (int i = 0; i < n; i++) {
-      double v = fabs(vr[i + (size_t)col * n]);
-      if (v > vmax) vmax = v, big = i;
-    }
-    int speed = is_momentum(bg_model_state_name(m, big)) && (mot[big] == MOT_SPEED || mot[big] == MOT_SPIN);
-    snprintf(out, outlen, "static: %s", speed ? "free speed" : "redundant displacement");
+    snprintf(out, outlen, "static: redundant displacement");
     return;
   }
   int best = MOT_OTHER, second = -1;
@@ -231,19 +233,27 @@ int ctba_modes_run(const ctba_ctx *ctx, double speed_kph, ctba_mode **modes, int
   for (int i = 0; i < n; i++) mot[i] = motion_of(bg_model_state_name(m, i));
   double lmax = 0;
   for (int j = 0; j < n; j++) lmax = fmax(lmax, hypot(re[j], im[j]));
-  int k = 0;
+  int k = 0, ispeed = -1;
+  double best_speed = 0;
   for (int j = 0; j < n; j++) {
     int paired = im[j] != 0 && j + 1 < n;
     double mag = hypot(re[j], im[j]);
     int is_static = mag < STATIC_ABS || mag < STATIC_REL * lmax;
     ctba_mode *md = &out[k++];
     md->re = re[j];
-    md->im = paired ? fabs(im[j]) : 0;
-    md->freq_hz = paired ? mag / (2 * 3.14159265358979323846) : 0;
-    md->zeta = mag > 0 ? -re[j] / mag : 0;
+    md->im = paired && !is_static ? fabs(im[j]) : 0;
+    md->freq_hz = paired && !is_static ? mag / (2 * 3.14159265358979323846) : 0;
+    md->zeta = is_static ? NAN : mag > 0 ? -re[j] / mag : 0;
     name_mode(m, vr, w, mot, n, j, paired, is_static, md->name, sizeof md->name);
+    if (is_static) {
+      /* the null space is degenerate: the one vector most aligned with forward motion is the
+      ** free speed, the others are redundant displacements */
+      double f = speed_fraction(m, vr, mot, n, j, paired);
+      if (f > 0.5 && f > best_speed) best_speed = f, ispeed = k - 1;
+    }
     if (paired) j++;
   }
+  if (ispeed >= 0) snprintf(out[ispeed].name, sizeof out[ispeed].name, "static: free speed");
   *modes = out;
   *nmodes = k;
   out = NULL;
@@ -265,7 +275,7 @@ static void print_table(FILE *f, double speed_kph, const ctba_mode *md, int nm) 
   fprintf(f, "modes of the vehicle in straight running at %g km/h (each conjugate pair once)\n", speed_kph);
   fprintf(f, "  %-46s %12s %12s %10s %8s\n", "mode", "re [1/s]", "im [1/s]", "f_n [Hz]", "zeta");
   for (int k = 0; k < nm; k++) {
-    if (md[k].im > 0)
+    if (md[k].im > 0 && isfinite(md[k].zeta))
       fprintf(f, "  %-46s %12.4f %12.4f %10.3f %8.3f\n", md[k].name, md[k].re, md[k].im, md[k].freq_hz, md[k].zeta);
     else
       fprintf(f, "  %-46s %12.4f %12s %10s %8s\n", md[k].name, md[k].re, "-", "-", "-");

@@ -126,7 +126,8 @@ static double step_reference(const bicycle_ref *r, const ctba_metric *mt) {
       {"*yaw*gain*", 0, "1/s"},          {"*lat*gain*", 1, "m/s^2"},
       {"*yaw*response_time*", 2, "s"},  {"*yaw*peak_time*", 3, "s"},
       {"*yaw*overshoot*", 4, "1"},      {"*yaw_rate*steady*", 5, "rad/s"},
-      {"*steady*yaw*", 5, "rad/s"},     {"*lat*accel*steady*", 6, "m/s^2"},
+      {"*steady*yaw*", 5, "rad/s"},     {"*yaw_rate_ss*", 5, "rad/s"},
+      {"*lat_accel_ss*", 6, "m/s^2"},     {"*lat*accel*steady*", 6, "m/s^2"},
       {"*steady*lat*", 6, "m/s^2"},
   };
   for (size_t k = 0; k < sizeof map / sizeof map[0]; k++) {
@@ -187,20 +188,17 @@ static void data_free(report_data *d) {
 
 static int compute(const ctba_ctx *ctx, report_data *d, ctba_progress *pr, char *err, size_t errlen) {
   memset(d, 0, sizeof *d);
-  int total = CTBA_KC_NTESTS + 2;
-  for (int t = 0; t < CTBA_KC_NTESTS; t++) {
-    memset(&d->kc[t], 0, sizeof d->kc[t]);
-    int rc = ctba_kc_run(ctx, (ctba_kc_test)t, 0, &d->kc[t], err, errlen);
-    if (rc) return rc;
-    d->nkc = t + 1;
-    if (pr) ctba_progress_update(pr, (double)(t + 1) / total);
-  }
+  ctba_kc_test tests[CTBA_KC_NTESTS];
+  for (int t = 0; t < CTBA_KC_NTESTS; t++) tests[t] = (ctba_kc_test)t;
+  int rc = ctba_kc_run_tests(ctx, tests, CTBA_KC_NTESTS, 0, 1.0, d->kc, err, errlen);
+  if (rc) return rc;
+  d->nkc = CTBA_KC_NTESTS;
+  if (pr) ctba_progress_update(pr, 0.4);
   ctba_step_opts_default(&d->so);
   memset(&d->step, 0, sizeof d->step);
-  int rc = ctba_step_steer_run(ctx, &d->so, &d->step, err, errlen);
-  if (rc) return rc;
+  if ((rc = ctba_step_steer_run(ctx, &d->so, &d->step, err, errlen))) return rc;
   d->have_step = 1;
-  if (pr) ctba_progress_update(pr, (double)(CTBA_KC_NTESTS + 1) / total);
+  if (pr) ctba_progress_update(pr, 0.9);
   if ((rc = ctba_modes_run(ctx, d->so.speed_kph, &d->modes, &d->nmodes, err, errlen))) return rc;
   bicycle_reference(ctx->params, &d->so, &d->ref);
   if (pr) ctba_progress_update(pr, 1.0);
@@ -217,36 +215,11 @@ static const char *path_in(const char *dir, const char *name) {
   return buf[k];
 }
 
-/* CSV, .mat and a figure (first column as abscissa, up to six curves) of one K&C test. */
-static int write_kc_files(const ctba_kc_result *r, const char *dir, char *err, size_t errlen) {
-  const char *key = ctba_kc_test_key(r->test);
+/* The .mat of one K&C test (CSV and figures come from ctba_kc_write). */
+static int write_kc_mat(const ctba_kc_result *r, const char *dir, char *err, size_t errlen) {
   char name[128];
-  int rc;
-  snprintf(name, sizeof name, "kc_%s.csv", key);
-  if ((rc = ctba_table_write_csv(r->curves, path_in(dir, name), err, errlen))) return rc;
-  snprintf(name, sizeof name, "kc_%s.mat", key);
-  if ((rc = ctba_table_write_mat(r->curves, path_in(dir, name), err, errlen))) return rc;
-  size_t nc = ctba_table_ncols(r->curves), nr = ctba_table_nrows(r->curves);
-  if (nc < 2 || nr < 2) return 0;
-  size_t np = nc - 1 > 6 ? 6 : nc - 1;
-  int rows = (int)((np + 1) / 2), cols = np > 1 ? 2 : 1;
-  char title[160], xl[160], yl[160];
-  snprintf(title, sizeof title, "K&C %s test", ctba_kc_test_name(r->test));
-  ctba_figure *f = ctba_figure_new(rows, cols, title);
-  if (!f) return BG_ENOMEM;
-  ctba_figure_set_size(f, 1000, 320 * rows);
-  const char *xu = ctba_table_unit(r->curves, 0);
-  snprintf(xl, sizeof xl, "%s%s%s%s", ctba_table_name(r->curves, 0), xu[0] ? " [" : "", xu, xu[0] ? "]" : "");
-  for (size_t c = 1; c <= np; c++) {
-    const char *u = ctba_table_unit(r->curves, c);
-    snprintf(yl, sizeof yl, "%s%s%s%s", ctba_table_name(r->curves, c), u[0] ? " [" : "", u, u[0] ? "]" : "");
-    ctba_figure_panel(f, (int)c - 1, ctba_table_name(r->curves, c), xl, yl);
-    ctba_figure_line(f, (int)c - 1, NULL, ctba_table_column(r->curves, 0), ctba_table_column(r->curves, c), nr);
-  }
-  snprintf(name, sizeof name, "kc_%s.png", key);
-  rc = ctba_figure_write(f, path_in(dir, name), err, errlen);
-  ctba_figure_free(&f);
-  return rc;
+  snprintf(name, sizeof name, "kc_%s.mat", ctba_kc_test_key(r->test));
+  return ctba_table_write_mat(r->curves, path_in(dir, name), err, errlen);
 }
 
 static int write_modes_csv(const report_data *d, const char *dir, char *err, size_t errlen) {
@@ -264,28 +237,22 @@ static int write_modes_csv(const report_data *d, const char *dir, char *err, siz
   return rc;
 }
 
-static void json_metrics(ctba_json *j, const ctba_metric *m, int n) {
-  ctba_json_begin_object(j);
-  for (int i = 0; i < n; i++) {
-    ctba_json_key(j, m[i].name);
-    ctba_json_number(j, m[i].value);
-  }
-  ctba_json_end_object(j);
-}
-
 static int write_json(const ctba_ctx *ctx, const report_data *d, const char *dir, char *err, size_t errlen) {
   ctba_json *j = ctba_json_new();
   if (!j) return BG_ENOMEM;
   ctba_json_begin_object(j);
   ctba_json_key(j, "kc");
   ctba_json_begin_object(j);
-  for (int t = 0; t < d->nkc; t++) {
-    ctba_json_key(j, ctba_kc_test_key(d->kc[t].test));
-    json_metrics(j, d->kc[t].metrics, d->kc[t].nmetrics);
-  }
+  int rc = ctba_kc_write(ctx, d->kc, d->nkc, dir, NULL, j, NULL, err, errlen);
   ctba_json_end_object(j);
   ctba_json_key(j, "step_steer");
-  json_metrics(j, d->step.metrics, d->step.nmetrics);
+  ctba_json_begin_object(j);
+  if (!rc) rc = ctba_step_write(&d->step, dir, j, err, errlen);
+  ctba_json_end_object(j);
+  if (rc) {
+    ctba_json_free(&j);
+    return rc;
+  }
   ctba_json_key(j, "single_track_reference");
   ctba_json_begin_object(j);
   const struct { const char *k; double v; } ref[] = {
@@ -330,7 +297,7 @@ static int write_json(const ctba_ctx *ctx, const report_data *d, const char *dir
   }
   ctba_json_end_object(j);
   ctba_json_end_object(j);
-  int rc = ctba_json_write_file(j, path_in(dir, "report.json"), err, errlen);
+  rc = ctba_json_write_file(j, path_in(dir, "report.json"), err, errlen);
   if (rc && err && !err[0]) snprintf(err, errlen, "report.json: %s", ctba_json_errmsg(j));
   ctba_json_free(&j);
   return rc;
@@ -511,8 +478,7 @@ int ctba_cmd_report(ctba_ctx *ctx, int argc, char **argv) {
     return 1;
   }
   rc = ctba_mkdir_p(dir, err, sizeof err);
-  for (int t = 0; t < d.nkc && !rc; t++) rc = write_kc_files(&d.kc[t], dir, err, sizeof err);
-  if (!rc) rc = ctba_step_write(&d.step, dir, NULL, err, sizeof err);
+  for (int t = 0; t < d.nkc && !rc; t++) rc = write_kc_mat(&d.kc[t], dir, err, sizeof err);
   if (!rc) rc = write_modes_csv(&d, dir, err, sizeof err);
   if (!rc) rc = write_json(ctx, &d, dir, err, sizeof err);
   if (!rc) rc = write_html(ctx, &d, dir, err, sizeof err);

@@ -184,6 +184,8 @@ typedef struct {
   char why[1200];
 } emit_result;
 
+#define REPS 5 /* timed runs per side; the fastest is reported */
+
 static emit_result bench_emitted(bg_model *m, long evals) {
   emit_result r;
   memset(&r, 0, sizeof r);
@@ -195,14 +197,18 @@ static emit_result bench_emitted(bg_model *m, long evals) {
   for (int i = 0; i < n; i++) x[i] = sin(1.0 + i);
   for (int i = 0; i < np; i++) p[i] = bg_model_param_value(m, i);
 
-  /* tape */
-  double acc = 0, t0 = now_s();
-  for (long k = 0; k < evals; k++) {
-    x[0] += 1e-12;
-    if (bg_model_rhs(m, 0.0, x, f1) != BG_OK) die("rhs", m);
-    acc += f1[k % n];
+  /* tape: best of REPS runs (the first run also warms caches and the clock) */
+  double acc = 0, t0;
+  r.tape_ns = HUGE_VAL;
+  for (int rep = 0; rep < REPS; rep++) {
+    t0 = now_s();
+    for (long k = 0; k < evals; k++) {
+      x[0] += 1e-12;
+      if (bg_model_rhs(m, 0.0, x, f1) != BG_OK) die("rhs", m);
+      acc += f1[k % n];
+    }
+    r.tape_ns = fmin(r.tape_ns, (now_s() - t0) / (double)evals * 1e9);
   }
-  r.tape_ns = (now_s() - t0) / (double)evals * 1e9;
 
   char dir[] = "/tmp/bench_engine.XXXXXX", cfile[256], sofile[256], cmd[1024];
   if (!mkdtemp(dir)) {
@@ -251,13 +257,16 @@ static emit_result bench_emitted(bg_model *m, long evals) {
     double d = fabs(f1[i] - f2[i]) / fmax(fabs(f1[i]), 1e-300);
     if (d > r.max_rel_diff) r.max_rel_diff = d;
   }
-  t0 = now_s();
-  for (long k = 0; k < evals; k++) {
-    x[0] += 1e-12;
-    fn(0.0, x, p, u, f2);
-    acc += f2[k % n];
+  r.c_ns = HUGE_VAL;
+  for (int rep = 0; rep < REPS; rep++) {
+    t0 = now_s();
+    for (long k = 0; k < evals; k++) {
+      x[0] += 1e-12;
+      fn(0.0, x, p, u, f2);
+      acc += f2[k % n];
+    }
+    r.c_ns = fmin(r.c_ns, (now_s() - t0) / (double)evals * 1e9);
   }
-  r.c_ns = (now_s() - t0) / (double)evals * 1e9;
   r.ok = 1;
   dlclose(h);
 clean:
@@ -320,7 +329,7 @@ int main(int argc, char **argv) {
   }
 
   /* (d) tape vs emitted C */
-  emit_result er = bench_emitted(m, quick ? 100000L : 2000000L);
+  emit_result er = bench_emitted(m, quick ? 50000L : 500000L);
 
   printf("ctba engine benchmark%s\n\n", quick ? " (quick)" : "");
   printf("%-58s %14s\n", "measurement", "value");

@@ -75,7 +75,7 @@ static bg_sym *local(bg_scope *s, const char *name, size_t len) {
     int k = s->hash[h];
     if (!k) return NULL;
     bg_sym *y = &s->syms[k - 1];
-    if (strlen(y->name) == len && strncmp(y->name, name, len) == 0) return y;
+    if (strncmp(y->name, name, len) == 0 && y->name[len] == 0) return y;
   }
 }
 
@@ -97,7 +97,8 @@ static int rehash(bg_scope *s, int cap) {
 
 static int declare(bg_model *m, bg_scope *s, const char *name, bg_sym_kind kind, int index, bg_scope *inst,
                    const bg_loc *loc) {
-  bg_sym *old = local(s, name, strlen(name));
+  size_t len = strlen(name);
+  bg_sym *old = local(s, name, len);
   if (old)
     return bg_error(m, BG_ENAME, loc, "duplicate name '%s': already a %s in this %s", name, symkind_text(old->kind),
                     s->def ? "subsystem" : "model");
@@ -117,7 +118,7 @@ static int declare(bg_model *m, bg_scope *s, const char *name, bg_sym_kind kind,
     }
     return 0;
   }
-  unsigned mask = (unsigned)s->hcap - 1, k = name_hash(name, strlen(name)) & mask;
+  unsigned mask = (unsigned)s->hcap - 1, k = name_hash(name, len) & mask;
   while (s->hash[k]) k = (k + 1) & mask;
   s->hash[k] = s->nsyms;
   return 0;
@@ -144,9 +145,12 @@ int bg_scope_lookup(bg_scope *s, const char *name, bg_sym **out, int climb) {
 }
 
 static char *flat_name(bg_scope *s, const char *name) {
-  size_t n = strlen(s->prefix) + strlen(name) + 1;
-  char *r = bg_malloc(n);
-  if (r) snprintf(r, n, "%s%s", s->prefix, name);
+  size_t np = strlen(s->prefix), nn = strlen(name);
+  char *r = bg_malloc(np + nn + 1);
+  if (r) {
+    memcpy(r, s->prefix, np);
+    memcpy(r + np, name, nn + 1);
+  }
   return r;
 }
 
@@ -484,6 +488,31 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
   return 0;
 }
 
+/* Size the flat arrays and the top scope's symbol table once from the top-level statement
+** counts (exact for a model without subsystems; instances grow them as before), so a large
+** model is not copied by repeated doubling. */
+static int reserve(bg_model *m, bg_scope *top, const bg_stmt *st, int n) {
+  int ne = 0, nb = 0, np = 0, nsym = 0;
+  for (int i = 0; i < n; i++) {
+    switch (st[i].kind) {
+      case BG_ST_ELEM: ne++; nsym++; break;
+      case BG_ST_BOND: nb += st[i].nends > 1 ? st[i].nends - 1 : 0; nsym += st[i].label != NULL; break;
+      case BG_ST_PARAM: np++; nsym++; break;
+      case BG_ST_INPUT: case BG_ST_OUTPUT: case BG_ST_USE: nsym++; break;
+      default: break;
+    }
+  }
+  if (bg_grow((void **)&m->nodes, &m->capnodes, ne, sizeof *m->nodes) ||
+      bg_grow((void **)&m->bonds, &m->capbonds, nb, sizeof *m->bonds) ||
+      bg_grow((void **)&m->params, &m->capparams, np, sizeof *m->params) ||
+      bg_grow((void **)&top->syms, &top->capsyms, nsym, sizeof *top->syms))
+    return oom(m);
+  int cap = 16;
+  while (cap < 2 * nsym + 2) cap *= 2;
+  if (cap > top->hcap && rehash(top, cap)) return oom(m);
+  return 0;
+}
+
 int bg_elaborate(bg_model *m) {
   int rc;
   if (!m->top) return bg_error(m, BG_ESTATE, NULL, "no model loaded");
@@ -491,6 +520,7 @@ int bg_elaborate(bg_model *m) {
     if ((rc = do_imports(m, s))) return rc;
   bg_scope *top = scope_new(m, NULL, "", NULL);
   if (!top) return oom(m);
+  if ((rc = reserve(m, top, m->top->stmts, m->top->nstmts))) return rc;
   if ((rc = elab_scope(m, top, m->top->stmts, m->top->nstmts, NULL, NULL))) return rc;
   /* every element must be connected on all its ports */
   for (int i = 0; i < m->nnodes; i++) {

@@ -42,7 +42,8 @@ static void usage(FILE *f) {
           "  emit-c      straight-line C of the right-hand side and Jacobian [--out FILE]\n"
           "  explain     listing of the compiled right-hand-side tape\n"
           "options for every command:\n"
-          "  --set NAME=VALUE[UNIT]   override a parameter (e.g. --set m_s=300 or --set k_s=16kN/m)\n");
+          "  --set NAME=VALUE[UNIT]   override a parameter, or hold an input constant\n"
+          "                           (e.g. --set m_s=300, --set k_s=16kN/m, --set delta=2deg)\n");
 }
 
 static int num_arg(const char *s, double *v, const char *opt) {
@@ -121,7 +122,9 @@ static int apply_set(bg_model *m, const char *s) {
   }
   int i = bg_model_param_index(m, name);
   if (i < 0) {
-    fprintf(stderr, "--set:1:1: error: the model has no parameter '%s'\n", name);
+    int u = bg_model_input_index(m, name);
+    if (u >= 0) return bg_model_set_input_value(m, u, v) ? -1 : 0;   /* an input held constant */
+    fprintf(stderr, "--set:1:1: error: the model has no parameter or input '%s'\n", name);
     return -1;
   }
   if (bg_model_set_param(m, i, v)) {

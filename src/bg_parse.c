@@ -358,7 +358,7 @@ static int matrix(bg_parser *P, bg_stmt *s) {
 static int kind_of(const char *w, int len) {
   for (int k = 0; k < BG_E__COUNT; k++) {
     const char *t = bg_ekind_text((bg_ekind)k);
-    if ((int)strlen(t) == len && strncmp(t, w, (size_t)len) == 0) return k;
+    if (t[0] == w[0] && (int)strlen(t) == len && strncmp(t, w, (size_t)len) == 0) return k;
   }
   return -1;
 }
@@ -555,7 +555,8 @@ static int stmt_subsystem(bg_parser *P) {
 }
 
 static int word_is(bg_parser *P, const char *w) {
-  return TOK.kind == TK_NAME && (int)strlen(w) == TOK.len && strncmp(TOK.start, w, (size_t)TOK.len) == 0;
+  return TOK.kind == TK_NAME && TOK.start[0] == w[0] && strncmp(TOK.start, w, (size_t)TOK.len) == 0 &&
+         w[TOK.len] == 0;
 }
 
 /* statement := param | input | output | init | element | bond | use | port | import
@@ -634,7 +635,11 @@ int bg_parse_source(bg_model *m, bg_source *src) {
   P->m = m;
   P->src = src;
   bg_lex_init(&P->lx, src->name, src->text);
+  /* a statement takes at least one line: reserve once instead of doubling a large array */
   stmt_vec sv = {0};
+  int lines = 1;
+  for (const char *c = src->text; (c = strchr(c, '\n')) != NULL; c++) lines++;
+  if (bg_grow((void **)&sv.v, &sv.cap, lines, sizeof *sv.v)) return poom(P);
   while (P->status == 0) {
     while (TOK.kind == TK_NEWLINE) bg_lex_next(&P->lx);
     if (TOK.kind == TK_EOF) break;

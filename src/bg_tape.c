@@ -2,19 +2,26 @@
 ** bg_tape.c -- the DAG's back ends: the tape (compiled once, evaluated many times without
 ** allocation) and straight-line C (see bg_expr.h).
 **
-** A tape is a flat array of three-address instructions over one work array of doubles, laid
-** out as [constants | leaves | registers].  Evaluation copies the constants (kept in the tape)
-** and gathers the leaves x[i], p[i], u[i], t into their slots with plain loops, then runs the
-** instructions through one switch, then gathers the roots into out[].  Instructions are the
-** reachable non-leaf nodes in id order (a topological order); a product used once by a sum or
-** difference is fused into it (MULADD and friends), and x^2 becomes SQR.  Slots are reused as
-** soon as their last reader has run (linear scan over the instruction order, LIFO free list),
-** so the work array stays small and hot in cache; roots stay live to the end.
+** A tape is a list of batches.  A batch is one opcode applied to n independent entries, each
+** entry naming its destination and up to four operands by index; the batch also fixes, for
+** each operand, the array the index points into: the work array, out[], x[], p[], u[], the
+** tape's constants, or t.  Leaves are therefore read in place (no gather, no copy) and roots
+** are written straight into out[].  Evaluation is one switch per batch and a tight loop over
+** its entries, so the dispatch cost is paid per batch, not per instruction.
+**
+** Compiling: the reachable non-leaf nodes become entries; a product used once by a sum or
+** difference is fused into it (MULADD, and MUL2ADD when both sides are such products), x^2
+** becomes SQR.  Entries are scheduled by level (1 + the highest level of their operands; leaves
+** are level 0), so entries of one level never depend on each other; within a level they are
+** grouped by opcode and operand arrays, which makes batches long (a 17-mass chain is four
+** batches).  Work slots are reused as soon as their last reader has run (linear scan over the
+** schedule, LIFO free list).  Roots that are leaves, constants or repeats of an earlier root
+** are copied into out[] at the end.
 **
 ** The opcodes are one table (TAPE_OPS): name, the DAG op it implements (-1 for fused forms),
-** a synopsis in which A, B, C are the operands and D the destination, and the C expression the
-** evaluator runs.  The dispatch switch, the op names and bg_tape_explain's listing all come from
-** that table.
+** a synopsis in which A, B, C, E are the operands and D the destination, and the C expression
+** the evaluator runs.  The dispatch switch, the op names and bg_tape_explain's listing all come
+** from that table.
 */
 #include "bg_expr.h"
 #include "bg_mem.h"
@@ -24,17 +31,9 @@
 #include <stdlib.h>
 #include <string.h>
 
-/* Threaded dispatch (labels as values) where the compiler has it, a switch elsewhere. */
-#if !defined(BG_TAPE_THREADED)
-#if defined(__GNUC__)
-#define BG_TAPE_THREADED 1
-#else
-#define BG_TAPE_THREADED 0
-#endif
-#endif
 static inline double t_sign(double a) { return a > 0 ? 1.0 : a < 0 ? -1.0 : a; }
 
-/* name, DAG op, synopsis, evaluation (TA, TB, TC: operand values) */
+/* name, DAG op, synopsis, evaluation (TA, TB, TC, TE: operand values) */
 #define TAPE_OPS(X)                                                              \
   X(ADD, BG_OP_ADD, "D = A + B", TA + TB)                                        \
   X(SUB, BG_OP_SUB, "D = A - B", TA - TB)                                        \
@@ -43,6 +42,8 @@ static inline double t_sign(double a) { return a > 0 ? 1.0 : a < 0 ? -1.0 : a; }
   X(MULADD, -1, "D = A * B + C", TA * TB + TC)                                   \
   X(MULSUB, -1, "D = A * B - C", TA * TB - TC)                                   \
   X(NMULADD, -1, "D = C - A * B", TC - TA * TB)                                  \
+  X(MUL2ADD, -1, "D = A * B + C * E", TA * TB + TC * TE)                         \
+  X(MUL2SUB, -1, "D = A * B - C * E", TA * TB - TC * TE)                         \
   X(SQR, -1, "D = A * A", TA * TA)                                               \
   X(POW, BG_OP_POW, "D = pow(A, B)", pow(TA, TB))                                \
   X(NEG, BG_OP_NEG, "D = -A", -TA)                                               \
@@ -74,7 +75,7 @@ enum {
 #define X(name, dop, syn, expr) T_##name,
   TAPE_OPS(X)
 #undef X
-  T_HALT   /* ends every tape; not a listed op */
+  T__COUNT
 };
 
 static const int tape_dag_op[] = {
@@ -95,38 +96,50 @@ static const char *const tape_syn[] = {
 #undef X
 };
 
-typedef struct {
-  int32_t op, d, a, b, c;   /* work slots; unused operands 0 */
-} instr;
+/* The arrays an operand index can point into.  Destinations are A_WORK or A_OUT. */
+enum { A_WORK, A_OUT, A_X, A_P, A_U, A_CONST, A_TIME, A__COUNT };
 
 typedef struct {
-  int32_t slot, index;
-} load;
+  int32_t d, a, b, c, e;   /* indices into the batch's arrays; unused operands 0 */
+} entry;
+
+typedef struct {
+  uint8_t op;
+  uint8_t arr[5];           /* array of d, a, b, c, e */
+  int32_t n;                /* entries */
+} batch;
+
+typedef struct {
+  uint8_t arr;
+  int32_t index;            /* out[root] = arr[index] */
+  int32_t root;
+} fixup;
 
 struct bg_tape {
-  int nroots, ninstr, nconst, nwork;
-  instr *code;
-  double *kval;             /* constants, copied to work[0 .. nconst) */
-  load *ld[3];              /* STATE, PARAM, INPUT leaves used, with their slots */
-  int nld[3];
-  int blk_base[3], blk_n[3];  /* dense kinds: work[base + i] = src[i] for i < n (one memcpy) */
-  int tslot;                /* slot of t, or -1 */
-  int32_t *rootslot;
-  int rbase;                /* roots computed by instructions land in work[rbase + k] */
-  load *fix;                /* the other roots: out[index] = work[slot] */
-  int nfix;
+  int nroots, ninstr, nconst, nwork, nbatch, nfix;
+  batch *bat;
+  entry *ent;               /* ninstr, in batch order */
+  double *kval;             /* constants */
+  double *zeros;            /* read in place of a NULL x, p or u */
+  fixup *fix;
 };
 
+static int leaf_arr(bg_op op) {
+  return op == BG_OP_STATE ? A_X : op == BG_OP_PARAM ? A_P : op == BG_OP_INPUT ? A_U : -1;
+}
+
+/* 0, 1, 2 for x, p, u leaves; -1 otherwise */
 static int load_kind(bg_op op) {
-  return op == BG_OP_STATE ? 0 : op == BG_OP_PARAM ? 1 : op == BG_OP_INPUT ? 2 : -1;
+  int a = leaf_arr(op);
+  return a < 0 ? -1 : a - A_X;
 }
 
 void bg_tape_free(bg_tape *t) {
   if (!t) return;
-  bg_free(t->code);
+  bg_free(t->bat);
+  bg_free(t->ent);
   bg_free(t->kval);
-  for (int k = 0; k < 3; k++) bg_free(t->ld[k]);
-  bg_free(t->rootslot);
+  bg_free(t->zeros);
   bg_free(t->fix);
   bg_free(t);
 }
@@ -138,7 +151,6 @@ size_t bg_tape_work_size(const bg_tape *t) { return t ? (size_t)t->nwork : 0; }
 /* ---- compiling ------------------------------------------------------------------------- */
 
 enum { F_REACH = 1, F_ROOT = 2, F_FUSED = 4 };
-#define LIVE_FOREVER INT32_MAX
 
 /* Mark the nodes reachable from roots and count operand uses.  Returns max id + 1, or -1. */
 static int mark_reachable(const bg_dag *d, const bg_ex *roots, int nroots, unsigned char **flagsp,
@@ -170,270 +182,275 @@ static int mark_reachable(const bg_dag *d, const bg_ex *roots, int nroots, unsig
   return n;
 }
 
+/* Per node while compiling: where its value lives, and for entries their shape. */
+typedef struct {
+  int32_t arr, index;       /* operand reference; A_WORK index assigned by the allocator */
+  int32_t level;
+  int32_t last;             /* schedule position of the last reader (A_WORK values) */
+} noderef;
+
+typedef struct {
+  int32_t node, op, key, level;
+  int32_t opnd[4];          /* operand node ids, -1 unused */
+} pending;
+
+/* A product that a sum may absorb: used once, not a root. */
+static int fusable(const bg_dag *d, const unsigned char *fl, const int *uses, bg_ex e) {
+  return bg_dag_node(d, e)->op == BG_OP_MUL && uses[e] == 1 && !(fl[e] & F_ROOT);
+}
+
 bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   if (!d || nroots < 0 || (nroots > 0 && !roots) || bg_dag_failed(d)) return NULL;
   bg_tape *t = bg_calloc(1, sizeof *t);
   unsigned char *fl = NULL;
   int *uses = NULL;
-  int32_t *slot = NULL, *last = NULL, *freel = NULL;
-  bg_ex *src = NULL; /* per instruction: its node */
+  noderef *ref = NULL;
+  pending *pd = NULL, *sorted = NULL;
+  int32_t *cnt = NULL, *freel = NULL;
   if (!t) return NULL;
-  t->tslot = -1;
   t->nroots = nroots;
   int n = mark_reachable(d, roots, nroots, &fl, &uses);
   if (n < 0) goto fail;
+  int dag2tape[BG_OP__COUNT];
+  for (int op = 0; op < BG_OP__COUNT; op++) dag2tape[op] = -1;
+  for (int op = 0; op < T__COUNT; op++)
+    if (tape_dag_op[op] >= 0) dag2tape[tape_dag_op[op]] = op;
 
-  /* classify: constants, leaves, instructions; fuse single-use products into sums */
-  int nconst = 0, nleaf[3] = {0, 0, 0}, maxidx[3] = {-1, -1, -1}, ninstr = 0;
+  /* fuse single-use products into the sums and differences that read them; count */
+  int nconst = 0, ninstr = 0, maxidx = -1;
   for (int id = 0; id < n; id++) {
     if (!(fl[id] & F_REACH)) continue;
     const bg_node *nd = bg_dag_node(d, id);
-    int k = load_kind(nd->op);
     if (nd->op == BG_OP_UNKNOWN) goto fail;
-    if (nd->op == BG_OP_CONST) {
-      nconst++;
-    } else if (k >= 0) {
-      nleaf[k]++;
-      if (nd->index > maxidx[k]) maxidx[k] = nd->index;
-    } else if (nd->op != BG_OP_TIME) {
-      if (nd->op == BG_OP_ADD || nd->op == BG_OP_SUB) {
-        bg_ex ops[2] = {nd->a, nd->b};
-        for (int i = 0; i < 2; i++) {
-          const bg_node *m = bg_dag_node(d, ops[i]);
-          if (m->op == BG_OP_MUL && uses[ops[i]] == 1 && !(fl[ops[i]] & F_ROOT)) {
-            fl[ops[i]] |= F_FUSED; /* uses == 1: no other sum can claim it */
-            ninstr--;
-            break;
-          }
-        }
-      }
-      ninstr++;
+    if (nd->op == BG_OP_CONST) nconst++;
+    if (leaf_arr(nd->op) >= 0 && nd->index > maxidx) maxidx = nd->index;
+    if (bg_op_arity(nd->op) == 0) continue;
+    if (nd->op == BG_OP_ADD || nd->op == BG_OP_SUB) {
+      if (fusable(d, fl, uses, nd->a)) fl[nd->a] |= F_FUSED;
+      if (fusable(d, fl, uses, nd->b)) fl[nd->b] |= F_FUSED;
     }
   }
-  t->nconst = nconst;
+  for (int id = 0; id < n; id++)
+    if ((fl[id] & F_REACH) && !(fl[id] & F_FUSED) && bg_op_arity(bg_dag_node(d, id)->op) > 0) ninstr++;
   t->ninstr = ninstr;
-  t->code = bg_malloc((size_t)(ninstr + 1) * sizeof *t->code); /* + the HALT */
+  t->ent = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *t->ent);
+  t->bat = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *t->bat);
   t->kval = bg_malloc((size_t)(nconst ? nconst : 1) * sizeof *t->kval);
-  t->rootslot = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->rootslot);
+  t->zeros = bg_calloc((size_t)(maxidx + 1 > 0 ? maxidx + 1 : 1), sizeof *t->zeros);
   t->fix = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fix);
-  slot = bg_malloc((size_t)(n ? n : 1) * sizeof *slot);
-  last = bg_malloc((size_t)(n ? n : 1) * sizeof *last);
-  freel = bg_malloc((size_t)(n ? n : 1) * sizeof *freel);
-  src = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *src);
-  if (!t->code || !t->kval || !t->rootslot || !t->fix || !slot || !last || !freel || !src) goto fail;
-  for (int k = 0; k < 3; k++) {
-    t->ld[k] = bg_malloc((size_t)(nleaf[k] ? nleaf[k] : 1) * sizeof *t->ld[k]);
-    if (!t->ld[k]) goto fail;
-  }
+  ref = bg_malloc((size_t)(n ? n : 1) * sizeof *ref);
+  pd = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *pd);
+  sorted = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *sorted);
+  freel = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *freel);
+  if (!t->ent || !t->bat || !t->kval || !t->zeros || !t->fix || !ref || !pd || !sorted || !freel)
+    goto fail;
 
-  /* slots of constants and leaves; instruction shapes (operands as node ids for now) */
-  int nw = 0, ic = 0;
+  /* where each value lives: roots computed by an entry go to out[first position] */
   for (int id = 0; id < n; id++) {
-    last[id] = -1;
-    slot[id] = -1;
-    if (!(fl[id] & F_REACH) || (fl[id] & F_FUSED)) continue;
-    const bg_node *nd = bg_dag_node(d, id);
-    if (nd->op == BG_OP_CONST) {
-      t->kval[nw] = nd->value;
-      slot[id] = nw++;
-    }
+    ref[id].arr = A_WORK;
+    ref[id].index = -1;
+    ref[id].level = 0;
+    ref[id].last = -1;
   }
-  /* a kind whose used indices fill at least half their range is copied as one block */
-  for (int k = 0; k < 3; k++)
-    if (nleaf[k] > 0 && 2 * nleaf[k] >= maxidx[k] + 1) {
-      t->blk_base[k] = nw;
-      t->blk_n[k] = maxidx[k] + 1;
-      nw += maxidx[k] + 1;
+  for (int k = nroots - 1; k >= 0; k--)
+    if (bg_op_arity(bg_dag_node(d, roots[k])->op) > 0) {
+      ref[roots[k]].arr = A_OUT;
+      ref[roots[k]].index = k;
     }
+
+  /* entries in id order (a topological order) with their levels and group keys */
+  int ip = 0, nlevel = 1, nkey = 0, keys[64];
   for (int id = 0; id < n; id++) {
     if (!(fl[id] & F_REACH)) continue;
     const bg_node *nd = bg_dag_node(d, id);
-    int k = load_kind(nd->op);
-    if (k >= 0) {
-      slot[id] = t->blk_n[k] ? t->blk_base[k] + nd->index : nw++;
-      t->ld[k][t->nld[k]].slot = slot[id];
-      t->ld[k][t->nld[k]].index = nd->index;
-      t->nld[k]++;
-    } else if (nd->op == BG_OP_TIME) {
-      t->tslot = nw;
-      slot[id] = nw++;
+    int la = leaf_arr(nd->op);
+    if (nd->op == BG_OP_CONST) {
+      ref[id].arr = A_CONST;
+      ref[id].index = t->nconst;
+      t->kval[t->nconst++] = nd->value;
+      continue;
     }
-  }
-  for (int id = 0; id < n; id++) {
-    if (!(fl[id] & F_REACH) || (fl[id] & F_FUSED)) continue;
-    const bg_node *nd = bg_dag_node(d, id);
-    if (bg_op_arity(nd->op) == 0) continue;
-    instr in = {0, 0, nd->a, nd->b < 0 ? nd->a : nd->b, nd->c < 0 ? nd->a : nd->c};
+    if (la >= 0 || nd->op == BG_OP_TIME) {
+      ref[id].arr = la >= 0 ? la : A_TIME;
+      ref[id].index = la >= 0 ? nd->index : 0;
+      continue;
+    }
+    pending p = {id, dag2tape[nd->op], 0, 0, {nd->a, nd->b, nd->c, -1}};
+    if (bg_op_arity(nd->op) < 3) p.opnd[2] = -1;
+    if (bg_op_arity(nd->op) < 2) p.opnd[1] = -1;
     double e2;
-    for (int op = 0; op < T_HALT; op++)
-      if (tape_dag_op[op] == (int)nd->op) in.op = op;
     if (nd->op == BG_OP_POW && bg_dag_is_const(d, nd->b, &e2) && e2 == 2.0) {
-      in.op = T_SQR;
-      in.b = nd->a;
+      p.op = T_SQR;
+      p.opnd[1] = -1;
     }
     if (nd->op == BG_OP_ADD || nd->op == BG_OP_SUB) {
-      bg_ex ops[2] = {nd->a, nd->b};
-      for (int i = 0; i < 2; i++) {
-        if (!(fl[ops[i]] & F_FUSED)) continue;
-        const bg_node *m = bg_dag_node(d, ops[i]);
-        in.a = m->a;
-        in.b = m->b;
-        in.c = ops[1 - i];
-        in.op = nd->op == BG_OP_ADD ? T_MULADD : i == 0 ? T_MULSUB : T_NMULADD;
-        break;
+      int fa = (fl[nd->a] & F_FUSED) != 0, fb = (fl[nd->b] & F_FUSED) != 0;
+      const bg_node *ma = bg_dag_node(d, nd->a), *mb = bg_dag_node(d, nd->b);
+      if (fa && fb) {
+        p.op = nd->op == BG_OP_ADD ? T_MUL2ADD : T_MUL2SUB;
+        p.opnd[0] = ma->a;
+        p.opnd[1] = ma->b;
+        p.opnd[2] = mb->a;
+        p.opnd[3] = mb->b;
+      } else if (fa) {
+        p.op = nd->op == BG_OP_ADD ? T_MULADD : T_MULSUB;
+        p.opnd[0] = ma->a;
+        p.opnd[1] = ma->b;
+        p.opnd[2] = nd->b;
+      } else if (fb) {
+        p.op = nd->op == BG_OP_ADD ? T_MULADD : T_NMULADD;
+        p.opnd[0] = mb->a;
+        p.opnd[1] = mb->b;
+        p.opnd[2] = nd->a;
       }
     }
-    src[ic] = id;
-    t->code[ic++] = in;
-    last[in.a] = ic - 1;
-    last[in.b] = ic - 1;
-    last[in.c] = ic - 1;
-  }
-  /* a root computed by an instruction goes to the root block, at its first position */
-  t->rbase = nw;
-  nw += nroots;
-  for (int k = nroots - 1; k >= 0; k--) {
-    last[roots[k]] = LIVE_FOREVER;
-    if (bg_op_arity(bg_dag_node(d, roots[k])->op) > 0) slot[roots[k]] = -2 - k;
+    if (fl[id] & F_FUSED) { /* inlined into its reader: only its level matters */
+      ref[id].level = ref[nd->a].level > ref[nd->b].level ? ref[nd->a].level : ref[nd->b].level;
+      continue;
+    }
+    int lv = 0, key = p.op * 2 + (ref[id].arr == A_OUT);
+    for (int j = 0; j < 4; j++) {
+      int o = p.opnd[j];
+      key = key * A__COUNT + (o >= 0 ? ref[o].arr : 0);
+      if (o >= 0 && ref[o].level > lv) lv = ref[o].level;
+    }
+    ref[id].level = p.level = lv + 1;
+    if (lv + 2 > nlevel) nlevel = lv + 2;
+    int kid = 0;
+    while (kid < nkey && keys[kid] != key) kid++;
+    if (kid == nkey) {
+      if (nkey < 64) keys[nkey++] = key;
+      else kid = 63; /* rare: lump the overflow into one group (batches split below) */
+    }
+    p.key = kid;
+    pd[ip++] = p;
   }
 
+  /* schedule: stable counting sort by group, then by level -> (level, group, id) */
+  int nb = nlevel > nkey ? nlevel : nkey;
+  cnt = bg_calloc((size_t)nb + 1, sizeof *cnt);
+  if (!cnt) goto fail;
+  for (int i = 0; i < ninstr; i++) cnt[pd[i].key + 1]++;
+  for (int b = 0; b < nb; b++) cnt[b + 1] += cnt[b];
+  for (int i = 0; i < ninstr; i++) sorted[cnt[pd[i].key]++] = pd[i];
+  memset(cnt, 0, ((size_t)nb + 1) * sizeof *cnt);
+  for (int i = 0; i < ninstr; i++) cnt[sorted[i].level + 1]++;
+  for (int b = 0; b < nb; b++) cnt[b + 1] += cnt[b];
+  for (int i = 0; i < ninstr; i++) pd[cnt[sorted[i].level]++] = sorted[i];
+
   /* register allocation: operands dying here free their slots before the result takes one */
-  int nfree = 0;
+  for (int i = 0; i < ninstr; i++)
+    for (int j = 0; j < 4; j++)
+      if (pd[i].opnd[j] >= 0) ref[pd[i].opnd[j]].last = i;
+  int nfree = 0, nw = 0;
   for (int i = 0; i < ninstr; i++) {
-    instr *in = &t->code[i];
-    int32_t ops[3] = {in->a, in->b, in->c};
-    for (int j = 0; j < 3; j++) {
-      if (last[ops[j]] == i) {
-        freel[nfree++] = slot[ops[j]];
-        last[ops[j]] = -1; /* freed once even if read twice */
+    pending *p = &pd[i];
+    int32_t ix[5] = {0, 0, 0, 0, 0};
+    uint8_t ar[5] = {0, 0, 0, 0, 0};
+    for (int j = 0; j < 4; j++) {
+      int o = p->opnd[j];
+      if (o < 0) continue;
+      ar[j + 1] = (uint8_t)ref[o].arr;
+      ix[j + 1] = ref[o].index;
+      if (ref[o].arr == A_WORK && ref[o].last == i) {
+        freel[nfree++] = ref[o].index;
+        ref[o].last = -1; /* freed once even if read twice */
       }
-      ops[j] = slot[ops[j]];
     }
-    in->a = ops[0];
-    in->b = ops[1];
-    in->c = ops[2];
-    int32_t dst = slot[src[i]] <= -2 ? t->rbase - 2 - slot[src[i]] : nfree > 0 ? freel[--nfree] : nw++;
-    in->d = dst;
-    slot[src[i]] = dst;
-  }
-  for (int k = 0; k < nroots; k++) {
-    t->rootslot[k] = slot[roots[k]];
-    if (t->rootslot[k] != t->rbase + k) {
-      t->fix[t->nfix].slot = t->rootslot[k];
-      t->fix[t->nfix].index = k;
-      t->nfix++;
+    noderef *r = &ref[p->node];
+    if (r->arr == A_WORK) r->index = nfree > 0 ? freel[--nfree] : nw++;
+    ar[0] = (uint8_t)r->arr;
+    ix[0] = r->index;
+    entry en = {ix[0], ix[1], ix[2], ix[3], ix[4]};
+    t->ent[i] = en;
+    batch *b = t->nbatch ? &t->bat[t->nbatch - 1] : NULL;
+    if (!b || b->op != p->op || memcmp(b->arr, ar, sizeof ar) != 0) {
+      b = &t->bat[t->nbatch++];
+      b->op = (uint8_t)p->op;
+      memcpy(b->arr, ar, sizeof ar);
+      b->n = 0;
     }
+    b->n++;
   }
-  t->code[ninstr].op = T_HALT;
-  t->code[ninstr].d = t->code[ninstr].a = t->code[ninstr].b = t->code[ninstr].c = 0;
   t->nwork = nw;
+  for (int k = 0; k < nroots; k++) {
+    const noderef *r = &ref[roots[k]];
+    if (r->arr == A_OUT && r->index == k) continue;
+    t->fix[t->nfix].arr = (uint8_t)r->arr;
+    t->fix[t->nfix].index = r->index;
+    t->fix[t->nfix].root = k;
+    t->nfix++;
+  }
   bg_free(fl);
   bg_free(uses);
-  bg_free(slot);
-  bg_free(last);
+  bg_free(ref);
+  bg_free(pd);
+  bg_free(sorted);
+  bg_free(cnt);
   bg_free(freel);
-  bg_free(src);
   return t;
 fail:
   bg_free(fl);
   bg_free(uses);
-  bg_free(slot);
-  bg_free(last);
+  bg_free(ref);
+  bg_free(pd);
+  bg_free(sorted);
+  bg_free(cnt);
   bg_free(freel);
-  bg_free(src);
   bg_tape_free(t);
   return NULL;
 }
 
 /* ---- evaluating ------------------------------------------------------------------------ */
 
-/* Short copies inline (most blocks are tens of doubles), long ones through memcpy. */
-static inline void copy(double *restrict dst, const double *restrict src, int n) {
-  if (n > 64) {
-    memcpy(dst, src, (size_t)n * sizeof *dst);
-    return;
-  }
-  for (int i = 0; i < n; i++) dst[i] = src[i];
-}
-
-#if BG_TAPE_THREADED
-#pragma GCC diagnostic push
-#pragma GCC diagnostic ignored "-Wpedantic" /* labels as values */
-#endif
 int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
                  double *work, double *out) {
-  double *restrict w = work;
-  copy(w, t->kval, t->nconst);
-  const double *srcs[3] = {x, p, u};
-  for (int k = 0; k < 3; k++) {
-    const load *ld = t->ld[k];
-    const double *s = srcs[k];
-    int nl = t->nld[k];
-    if (t->blk_n[k]) {
-      double *b = w + t->blk_base[k];
-      if (s)
-        copy(b, s, t->blk_n[k]);
-      else
-        for (int i = 0; i < t->blk_n[k]; i++) b[i] = 0.0;
-    } else if (s)
-      for (int i = 0; i < nl; i++) w[ld[i].slot] = s[ld[i].index];
-    else
-      for (int i = 0; i < nl; i++) w[ld[i].slot] = 0.0;
-  }
-  if (t->tslot >= 0) w[t->tslot] = time;
-  const instr *ip = t->code;
-#define TA w[ip->a]
-#define TB w[ip->b]
-#define TC w[ip->c]
-#if BG_TAPE_THREADED
-  /* one indirect jump per handler, so the branch predictor sees each op's successor */
-  static const void *const handler[] = {
-#define X(name, dop, syn, expr) &&L_##name,
-    TAPE_OPS(X)
-#undef X
-    &&L_HALT,
-  };
-  goto *handler[ip->op];
+  const double *src[A__COUNT] = {work, out, x ? x : t->zeros, p ? p : t->zeros, u ? u : t->zeros,
+                                 t->kval, &time};
+  double *dst[2] = {work, out};
+  const entry *e = t->ent;
+  for (const batch *b = t->bat, *end = t->bat + t->nbatch; b < end; b++) {
+    double *D = dst[b->arr[0]];
+    const double *A = src[b->arr[1]], *B = src[b->arr[2]], *C = src[b->arr[3]], *E = src[b->arr[4]];
+    int n = b->n;
+#define TA A[e[i].a]
+#define TB B[e[i].b]
+#define TC C[e[i].c]
+#define TE E[e[i].e]
+    switch (b->op) {
 #define X(name, dop, syn, expr) \
-  L_##name:                     \
-  w[ip->d] = (expr);            \
-  ip++;                         \
-  goto *handler[ip->op];
-  TAPE_OPS(X)
-#undef X
-L_HALT:
-#else
-  for (;; ip++) {
-    switch (ip->op) {
-#define X(name, dop, syn, expr) \
-  case T_##name: w[ip->d] = (expr); continue;
+  case T_##name:                \
+    for (int i = 0; i < n; i++) D[e[i].d] = (expr); \
+    break;
       TAPE_OPS(X)
 #undef X
     default: break;
     }
-    break; /* T_HALT */
-  }
-#endif
 #undef TA
 #undef TB
 #undef TC
-  copy(out, w + t->rbase, t->nroots);
-  for (int i = 0; i < t->nfix; i++) out[t->fix[i].index] = w[t->fix[i].slot];
+#undef TE
+    e += n;
+  }
+  for (int i = 0; i < t->nfix; i++) out[t->fix[i].root] = src[t->fix[i].arr][t->fix[i].index];
   return 0;
 }
-#if BG_TAPE_THREADED
-#pragma GCC diagnostic pop
-#endif
 
 /* ---- explaining ------------------------------------------------------------------------ */
 
-/* What a slot holds while the listing is read: a constant, a leaf, or a register. */
+/* The listing numbers every operand as a register: work slots r0.., then out[k] as
+** r(nwork + k), then each leaf the tape reads as a further register bound by a LOAD line.  The
+** leaves are read in place at run time; LOAD only names them. */
 typedef struct {
-  int kind;   /* -1 register, 0..2 leaf kind, 3 time, 4 constant */
-  int index;  /* leaf index or constant number */
-} slot_label;
+  const bg_tape *t;
+  bg_leaf_namer namer;
+  void *ud;
+  int32_t *leafreg[3];   /* per leaf array and index: register number + 1, 0 unseen */
+  int nleafreg, tbound;
+} explain_ctx;
 
-static const bg_op kind_op[4] = {BG_OP_STATE, BG_OP_PARAM, BG_OP_INPUT, BG_OP_TIME};
+static const bg_op arr_op[A__COUNT] = {BG_OP_UNKNOWN, BG_OP_UNKNOWN, BG_OP_STATE, BG_OP_PARAM,
+                                        BG_OP_INPUT, BG_OP_CONST, BG_OP_TIME};
 
 static void leaf_text(bg_op op, int index, bg_leaf_namer namer, void *ud, char *buf, size_t n) {
   const char *nm = namer ? namer(ud, op, index) : NULL;
@@ -445,68 +462,88 @@ static void leaf_text(bg_op op, int index, bg_leaf_namer namer, void *ud, char *
     snprintf(buf, n, "%s[%d]", op == BG_OP_STATE ? "x" : op == BG_OP_PARAM ? "p" : "u", index);
 }
 
-static void operand_text(const bg_tape *t, const slot_label *lab, int s, bg_leaf_namer namer,
-                         void *ud, char *buf, size_t n) {
-  if (lab && lab[s].kind == 4)
-    snprintf(buf, n, "%.17g", t->kval[lab[s].index]);
-  else if (lab && lab[s].kind >= 0)
-    leaf_text(kind_op[lab[s].kind], lab[s].index, namer, ud, buf, n);
+static void operand_text(const explain_ctx *c, int arr, int index, char *buf, size_t n) {
+  if (arr == A_WORK)
+    snprintf(buf, n, "r%d", index);
+  else if (arr == A_OUT)
+    snprintf(buf, n, "r%d", c->t->nwork + index);
+  else if (arr == A_CONST)
+    snprintf(buf, n, "%.17g", c->t->kval[index]);
   else
-    snprintf(buf, n, "r%d", s);
+    leaf_text(arr_op[arr], index, c->namer, c->ud, buf, n);
+}
+
+/* Print the LOAD line binding a leaf the first time it is read. */
+static void bind_leaf(explain_ctx *c, FILE *out, int arr, int index) {
+  if (arr < A_X || arr > A_TIME || arr == A_CONST) return;
+  char buf[128];
+  int k = arr == A_TIME ? -1 : arr - A_X;
+  if (k < 0) {
+    if (c->tbound++) return;
+  } else if (c->leafreg[k]) {
+    if (c->leafreg[k][index]) return;
+    c->leafreg[k][index] = 1;
+  }
+  int reg = c->t->nwork + c->t->nroots + c->nleafreg++;
+  leaf_text(arr_op[arr], index, c->namer, c->ud, buf, sizeof buf);
+  if (arr == A_TIME)
+    fprintf(out, "%-8s r%-5d = t\n", "LOAD", reg);
+  else
+    fprintf(out, "%-8s r%-5d = %s[%d]  ; %s\n", "LOAD", reg, k == 0 ? "x" : k == 1 ? "p" : "u", index, buf);
 }
 
 void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud) {
   if (!t || !out) return;
-  fprintf(out, "; tape: %d instructions, %d work slots, %d constants, %d roots\n", t->ninstr,
-          t->nwork, t->nconst, t->nroots);
-  slot_label *lab = bg_malloc((size_t)(t->nwork ? t->nwork : 1) * sizeof *lab);
+  fprintf(out, "; tape: %d instructions in %d batches, %d work slots, %d constants, %d roots\n",
+          t->ninstr, t->nbatch, t->nwork, t->nconst, t->nroots);
+  fprintf(out, "; r0..r%d work, r%d..r%d out[], then the leaves (read in place)\n", t->nwork - 1,
+          t->nwork, t->nwork + t->nroots - 1);
+  explain_ctx c = {t, namer, ud, {NULL, NULL, NULL}, 0, 0};
+  size_t nz = 0;
+  const entry *e = t->ent;
+  for (int b = 0; b < t->nbatch; b++) /* bound the leaf index tables */
+    for (int i = 0; i < t->bat[b].n; i++, e++) {
+      int32_t ix[5] = {e->d, e->a, e->b, e->c, e->e};
+      for (int j = 1; j < 5; j++)
+        if (t->bat[b].arr[j] >= A_X && t->bat[b].arr[j] <= A_U && (size_t)ix[j] + 1 > nz) nz = (size_t)ix[j] + 1;
+    }
+  for (int i = 0; i < t->nfix; i++)
+    if (t->fix[i].arr >= A_X && t->fix[i].arr <= A_U && (size_t)t->fix[i].index + 1 > nz) nz = (size_t)t->fix[i].index + 1;
+  for (int k = 0; k < 3; k++) c.leafreg[k] = bg_calloc(nz ? nz : 1, sizeof *c.leafreg[k]);
   char buf[128];
-  if (lab)
-    for (int s = 0; s < t->nwork; s++) lab[s].kind = -1;
-  for (int i = 0; i < t->nconst; i++) {
-    fprintf(out, "%-8s r%-5d = %.17g\n", "CONST", i, t->kval[i]);
-    if (lab) {
-      lab[i].kind = 4;
-      lab[i].index = i;
-    }
-  }
-  for (int k = 0; k < 3; k++)
-    for (int i = 0; i < t->nld[k]; i++) {
-      const load *l = &t->ld[k][i];
-      leaf_text(kind_op[k], l->index, namer, ud, buf, sizeof buf);
-      fprintf(out, "%-8s r%-5d = %s[%d]  ; %s\n", "LOAD", l->slot, k == 0 ? "x" : k == 1 ? "p" : "u", l->index,
-              buf);
-      if (lab) {
-        lab[l->slot].kind = k;
-        lab[l->slot].index = l->index;
+  e = t->ent;
+  for (int b = 0; b < t->nbatch; b++) {
+    const batch *bt = &t->bat[b];
+    for (int i = 0; i < bt->n; i++, e++) {
+      int32_t ix[5] = {e->d, e->a, e->b, e->c, e->e};
+      for (int j = 1; j < 5; j++)
+        if (strchr(tape_syn[bt->op], "DABCE"[j])) bind_leaf(&c, out, bt->arr[j], ix[j]);
+      fprintf(out, "%-8s ", tape_name[bt->op]);
+      for (const char *s = tape_syn[bt->op]; *s; s++) {
+        const char *at = strchr("DABCE", *s);
+        if (at) {
+          int j = (int)(at - "DABCE");
+          operand_text(&c, bt->arr[j], ix[j], buf, sizeof buf);
+          fprintf(out, j == 0 ? "%-6s" : "%s", buf);
+        } else {
+          fputc(*s, out);
+        }
       }
+      fputc('\n', out);
     }
-  if (t->tslot >= 0) {
-    fprintf(out, "%-8s r%-5d = t\n", "LOAD", t->tslot);
-    if (lab) lab[t->tslot].kind = 3;
   }
-  for (int i = 0; i < t->ninstr; i++) {
-    const instr *in = &t->code[i];
-    int32_t reg[3] = {in->a, in->b, in->c};
-    fprintf(out, "%-8s ", tape_name[in->op]);
-    for (const char *s = tape_syn[in->op]; *s; s++) {
-      if (*s == 'D') {
-        fprintf(out, "r%-5d", in->d);
-      } else if (*s >= 'A' && *s <= 'C') {
-        operand_text(t, lab, reg[*s - 'A'], namer, ud, buf, sizeof buf);
-        fputs(buf, out);
-      } else {
-        fputc(*s, out);
-      }
-    }
-    fputc('\n', out);
-    if (lab) lab[in->d].kind = -1;
-  }
+  for (int i = 0; i < t->nfix; i++) bind_leaf(&c, out, t->fix[i].arr, t->fix[i].index);
   for (int k = 0; k < t->nroots; k++) {
-    operand_text(t, lab, t->rootslot[k], namer, ud, buf, sizeof buf);
+    int arr = A_OUT, index = k;
+    for (int i = 0; i < t->nfix; i++)
+      if (t->fix[i].root == k) {
+        arr = t->fix[i].arr;
+        index = t->fix[i].index;
+      }
+    operand_text(&c, arr, index, buf, sizeof buf);
     fprintf(out, "%-8s out[%d] = %s\n", "OUT", k, buf);
   }
-  bg_free(lab);
+  for (int k = 0; k < 3; k++) bg_free(c.leafreg[k]);
 }
 
 /* ---- straight-line C ------------------------------------------------------------------- */

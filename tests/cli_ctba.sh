@@ -1,0 +1,75 @@
+#!/bin/sh
+# cli_ctba.sh -- end-to-end checks of the `ctba` command: its outputs read back, its error
+# messages on bad parameter files, and the files `ctba report` writes (JSON checked by Python).
+# Usage: sh tests/cli_ctba.sh BG_EXE CTBA_EXE SOURCE_DIR.  Prints "N passed, M failed"; exits
+# non-zero when any check fails.  Works in a fresh temporary folder removed at the end.
+BG=$1
+CTBA=$2
+SRC=$3
+[ -x "$CTBA" ] || { echo "usage: cli_ctba.sh BG_EXE CTBA_EXE SOURCE_DIR"; exit 2; }
+T=$(mktemp -d) || exit 2
+trap 'rm -rf "$T"' EXIT
+pass=0
+fail=0
+ok() { pass=$((pass + 1)); }
+bad() { fail=$((fail + 1)); echo "FAIL: $1"; }
+check() { if eval "$2"; then ok; else bad "$1"; fi; }
+
+# python3 -c helper: json file, python expression on d
+jq_py() { python3 -c "import json,sys; d=json.load(open(sys.argv[1])); sys.exit(0 if ($2) else 1)" "$1"; }
+
+# ---- params round trip ----
+"$CTBA" params >"$T/p1.txt" 2>"$T/err" ; check "ctba params" '[ $? -eq 0 ] && [ -s "$T/p1.txt" ]'
+"$CTBA" params --params "$T/p1.txt" >"$T/p2.txt" 2>"$T/err"
+check "params read back" 'cmp -s "$T/p1.txt" "$T/p2.txt"'
+
+# ---- bad parameter files: FILE:LINE:COL: error:, exit != 0 ----
+printf 'm_s = 1280 kg\nk_nonsense = 3 N/m\n' >"$T/unknown.txt"
+printf 'k_sf = 21.9 kg\n' >"$T/unit.txt"
+printf '# masses\nm_us = -3 kg\n' >"$T/mass.txt"
+for f in unknown unit mass; do
+  "$CTBA" static --params "$T/$f.txt" >"$T/out" 2>"$T/err"
+  rc=$?
+  check "bad params ($f): exit code" '[ $rc -ne 0 ]'
+  check "bad params ($f): message" 'grep -q "$T/$f.txt:[0-9][0-9]*:[0-9][0-9]*: error:" "$T/err"'
+done
+
+# ---- static ----
+"$CTBA" static --json >"$T/static.json" 2>"$T/err"
+check "static --json" '[ $? -eq 0 ] && jq_py "$T/static.json" "all(k in d[\"tire_load_N\"] for k in (\"fl\",\"fr\",\"rl\",\"rr\"))"'
+
+# ---- modes ----
+"$CTBA" modes --json >"$T/modes.json" 2>"$T/err"
+check "modes --json" '[ $? -eq 0 ] && jq_py "$T/modes.json" "len(d[\"modes\"]) > 5 and all(k in d[\"modes\"][0] for k in (\"name\",\"re\",\"im\",\"freq_hz\",\"damping_ratio\")) and d[\"speed_kph\"] == 65"'
+check "modes names bounce/roll/hop" 'jq_py "$T/modes.json" "all(any(m[\"name\"].startswith(p) for m in d[\"modes\"]) for p in (\"body bounce\",\"roll\",\"wheel hop front\",\"wheel hop rear\"))"'
+"$CTBA" modes --speed 100 >"$T/modes.txt" 2>"$T/err"
+check "modes --speed text" '[ $? -eq 0 ] && grep -q "100 km/h" "$T/modes.txt"'
+
+# ---- equations, graph ----
+"$CTBA" equations >"$T/eq.txt" 2>"$T/err"
+check "equations" '[ $? -eq 0 ] && grep -q "^dp_" "$T/eq.txt"'
+"$CTBA" graph --out "$T/graph" --quiet >"$T/out" 2>"$T/err"
+check "graph --out" '[ $? -eq 0 ] && ls "$T/graph"/*.dot >/dev/null 2>&1'
+
+# ---- kc, step steer ----
+"$CTBA" kc --json --out "$T/kc" >"$T/kc.json" 2>"$T/err"
+check "kc --json" '[ $? -eq 0 ] && jq_py "$T/kc.json" "\"bump\" in json.dumps(d) and \"roll\" in json.dumps(d)"'
+"$CTBA" step-steer --json --out "$T/step" >"$T/step.json" 2>"$T/err"
+check "step-steer --json" '[ $? -eq 0 ] && jq_py "$T/step.json" "\"yaw_rate_gain_1_s\" in d[\"metrics\"]"'
+
+# ---- report ----
+"$CTBA" report --out "$T/rep" --quiet >"$T/rep.txt" 2>"$T/err"
+rc=$?
+check "report: exit 0" '[ $rc -eq 0 ]'
+check "report: index.html" '[ -s "$T/rep/index.html" ] && grep -q "<html" "$T/rep/index.html"'
+check "report: report.json" 'jq_py "$T/rep/report.json" "all(k in d for k in (\"kc\",\"step_steer\",\"modes\",\"params\")) and len(d[\"modes\"]) > 5"'
+check "report: summary on stdout" 'grep -q "index.html" "$T/rep.txt"'
+check "report: no temporaries" '[ -z "$(ls -A "$T/rep" | grep "^\.")" ]'
+check "report: images referenced exist" 'for p in $(grep -o "src=\"[^\"]*\"" "$T/rep/index.html" | sed "s/src=\"//;s/\"//"); do [ -f "$T/rep/$p" ] || exit 1; done'
+"$CTBA" report --out "$T/rep_bad" --quiet --set k_nonsense=3 >"$T/out" 2>"$T/err"
+rc=$?
+check "failing report: exit != 0" '[ $rc -ne 0 ]'
+check "failing report: no content" '[ ! -d "$T/rep_bad" ] || [ -z "$(ls -A "$T/rep_bad")" ]'
+
+echo "$pass passed, $fail failed"
+[ "$fail" -eq 0 ]
