@@ -52,6 +52,7 @@
   X(ROT_DAMPING, "rotational damping coefficient", "N m s/rad")   \
   X(CORNERING, "cornering stiffness", "N/rad")                    \
   X(RATIO, "dimensionless number", "1")                           \
+  X(ANGLE, "angle", "rad")                                        \
   X(MODULUS, "elastic modulus", "Pa")                             \
   X(AREA_MOMENT, "second moment of area", "m^4")                  \
   X(BENDING, "bending stiffness", "N m^2")
@@ -125,6 +126,9 @@ typedef enum {
     "distance along the trailing arm from bushing to twist beam", "est. (40 % of L_T)")      \
   X(L_0, "L_0", "L_0", "L_0", LENGTH, GEOMETRY, CTBA_PF_NONNEG, 0.10,                        \
     "distance from trailing arm to wheel centre along the wheel axis", "est.")               \
+  X(THETA_0, "theta_0", "\\theta_0", "θ_0", ANGLE, GEOMETRY, 0, 0.20943951023931953,        \
+    "design angle of the trailing arm about y (beam end above the bushing +): couples arm "   \
+    "swing to fore-aft beam-end motion (roll steer)", "est. (12 deg; see docs/model.md)")   \
   /* ---- springs and dampers ---- */                                                        \
   X(K_SF, "k_sf", "k_{sf}", "k_sf", STIFFNESS, SPRINGS, CTBA_PF_POS, 21900.0,                \
     "front suspension stiffness (wheel rate per corner)", "CommonRoad vehicle 1")            \
@@ -172,11 +176,11 @@ typedef enum {
   X(K_TX, "k_tx", "k_{\\tau x}", "k_τx", ROT_STIFFNESS, BEAM, CTBA_PF_POS, 9.0e4,            \
     "trailing-arm bushing rotational stiffness about body x", "est. placeholder, tuned later") \
   X(K_TY, "k_ty", "k_{\\tau y}", "k_τy", ROT_STIFFNESS, BEAM, CTBA_PF_POS, 2.5e5,            \
-    "trailing-arm bushing rotational stiffness about body y", "est. placeholder, tuned later") \
+    "trailing-arm bushing rotational stiffness about body z (toe)", "est. placeholder, tuned later") \
   X(B_TX, "b_tx", "b_{\\tau x}", "b_τx", ROT_DAMPING, BEAM, CTBA_PF_NONNEG, 100.0,           \
     "trailing-arm bushing rotational damping about body x", "est. placeholder, tuned later") \
   X(B_TY, "b_ty", "b_{\\tau y}", "b_τy", ROT_DAMPING, BEAM, CTBA_PF_NONNEG, 200.0,           \
-    "trailing-arm bushing rotational damping about body y", "est. placeholder, tuned later")
+    "trailing-arm bushing rotational damping about body z (toe)", "est. placeholder, tuned later")
 
 typedef enum {
 #define X(id, name, latex, uni, kind, sec, flags, def, meaning, source) CTBA_P_##id,

@@ -4,6 +4,7 @@
 ** Every allocation in the engine (and in the ctba application) goes through these calls, so a
 ** test can make the N-th allocation fail and check that every public entry point reports
 ** BG_ENOMEM cleanly (the out-of-memory loop that SQLite and Lua run).  bg_free accepts NULL.
+** Objects allocated and freed together in large numbers go to an arena (below).
 */
 #ifndef BG_MEM_H
 #define BG_MEM_H
@@ -16,6 +17,15 @@ void *bg_realloc(void *p, size_t n);
 void bg_free(void *p);
 char *bg_strdup(const char *s);
 char *bg_strndup(const char *s, size_t n);
+
+/* Arena: a bump allocator for many small objects that die together (the parser's statements
+** and expression trees).  Blocks come from bg_malloc, so the failure hook reaches them; an
+** arena starts as NULL, grows by itself, and bg_arena_free releases it whole (accepts NULL).
+** Memory is aligned for any object and not zeroed.  NULL on allocation failure. */
+typedef struct bg_arena bg_arena;
+void *bg_arena_alloc(bg_arena **a, size_t n);
+char *bg_arena_strndup(bg_arena **a, const char *s, size_t n);
+void bg_arena_free(bg_arena *a);
 
 /* Test hook: fail the allocation that comes n allocations from now (n = 1: the next one) and
 ** every one after it; n = 0 turns failure off.  Returns the number of allocations made since

@@ -5,10 +5,16 @@
 ** top-level statements are kept on the source; `subsystem ... end` blocks are registered on
 ** the model by name.  Expressions become small trees (bg_ax) that the elaborator resolves in
 ** their scope later.  The first error stops the parse with "file:line:col: error: ...".
+**
+** Memory: each statement list (a source's top level, a subsystem's body) is one array behind a
+** small header that owns an arena; every name, expression node and endpoint/argument/matrix
+** array of that list's statements comes from the arena, so a list is two frees however large
+** (bg_stmts_free).  The top-level array is sized once from the line count.
 */
 #include "bg_lex.h"
 
 #include <stdarg.h>
+#include <stddef.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -18,6 +24,7 @@ typedef struct {
   bg_lexer lx;
   bg_source *src;
   int status;
+  bg_arena **ar;   /* arena of the statement list being parsed */
 } bg_parser;
 
 #define TOK (P->lx.tok)
@@ -63,7 +70,7 @@ static int expect_op(bg_parser *P, int c, const char *what) {
 }
 
 static char *tok_str(bg_parser *P) {
-  char *s = bg_strndup(TOK.start, (size_t)TOK.len);
+  char *s = bg_arena_strndup(P->ar, TOK.start, (size_t)TOK.len);
   if (!s && P->status == 0) P->status = bg_error(P->m, BG_ENOMEM, NULL, "out of memory");
   return s;
 }
@@ -90,26 +97,17 @@ static int end_of_stmt(bg_parser *P) {
 
 /* ---- expressions ------------------------------------------------------------------------- */
 
-void bg_ax_free(bg_ax *e) {
-  if (!e) return;
-  for (int i = 0; i < e->nargs; i++) bg_ax_free(e->args[i]);
-  bg_free(e->args);
-  bg_free(e->name);
-  bg_free(e);
-}
-
+/* Nodes live in the arena of their statement list: an error path simply drops them. */
 static bg_ax *ax_new(bg_parser *P, bg_ax_kind k, bg_loc loc, int nargs) {
-  bg_ax *e = bg_calloc(1, sizeof *e);
+  bg_ax *e = bg_arena_alloc(P->ar, sizeof *e + (size_t)nargs * sizeof *e->args);
   if (!e) goto oom;
+  memset(e, 0, sizeof *e);
   e->kind = k;
   e->loc = loc;
   e->nargs = nargs;
   if (nargs) {
-    e->args = bg_calloc((size_t)nargs, sizeof *e->args);
-    if (!e->args) {
-      bg_free(e);
-      goto oom;
-    }
+    e->args = (bg_ax **)(e + 1);
+    for (int i = 0; i < nargs; i++) e->args[i] = NULL;
   }
   return e;
 oom:
@@ -135,7 +133,7 @@ static bg_ax *primary(bg_parser *P) {
     bg_lex_next(&P->lx);
     if (!is_op(P, '(')) {
       bg_ax *e = ax_new(P, AX_NAME, loc, 0);
-      if (!e) { bg_free(name); return NULL; }
+      if (!e) return NULL;
       e->name = name;
       return e;
     }
@@ -158,11 +156,7 @@ static bg_ax *primary(bg_parser *P) {
     bg_ax *e = NULL;
     if (P->status == 0 && TOK.kind == TK_EOF) perr(P, &loc, "unterminated '(' of '%s': expected ')'", name);
     if (P->status == 0 && expect_op(P, ')', "to close the argument list") == 0) e = ax_new(P, AX_CALL, loc, n);
-    if (!e) {
-      for (int i = 0; i < n; i++) bg_ax_free(args[i]);
-      bg_free(name);
-      return NULL;
-    }
+    if (!e) return NULL;
     e->name = name;
     memcpy(e->args, args, (size_t)n * sizeof *args);
     return e;
@@ -173,10 +167,9 @@ static bg_ax *primary(bg_parser *P) {
     if (!e) return NULL;
     if (TOK.kind == TK_EOF) {
       perr(P, &loc, "unterminated '(': expected ')'");
-      bg_ax_free(e);
       return NULL;
     }
-    if (expect_op(P, ')', "to close '('")) { bg_ax_free(e); return NULL; }
+    if (expect_op(P, ')', "to close '('")) return NULL;
     return e;
   }
   if (TOK.kind == TK_ERROR) perr(P, &loc, "malformed token %s", near(P, nb, sizeof nb));
@@ -185,9 +178,9 @@ static bg_ax *primary(bg_parser *P) {
 }
 
 static bg_ax *binary(bg_parser *P, int op, bg_loc loc, bg_ax *a, bg_ax *b) {
-  if (!a || !b) { bg_ax_free(a); bg_ax_free(b); return NULL; }
+  if (!a || !b) return NULL;
   bg_ax *e = ax_new(P, AX_BIN, loc, 2);
-  if (!e) { bg_ax_free(a); bg_ax_free(b); return NULL; }
+  if (!e) return NULL;
   e->op = op;
   e->args[0] = a;
   e->args[1] = b;
@@ -216,7 +209,7 @@ static bg_ax *unary(bg_parser *P) {
     bg_ax *a = unary(P);
     if (!a || !neg) return a;
     bg_ax *e = ax_new(P, AX_NEG, loc, 1);
-    if (!e) { bg_ax_free(a); return NULL; }
+    if (!e) return NULL;
     e->args[0] = a;
     return e;
   }
@@ -261,13 +254,57 @@ static bg_ax *expr(bg_parser *P) {
 
 /* ---- statements --------------------------------------------------------------------------- */
 
+/* The header in front of a statement array; it owns the arena of the list's contents. */
+typedef union {
+  bg_arena *arena;
+  max_align_t align;
+} list_hdr;
+
 typedef struct {
-  bg_stmt *v;
+  bg_stmt *v;          /* just after its list_hdr */
   int n, cap;
+  bg_arena *arena;     /* moved into the header by vec_finish */
 } stmt_vec;
 
+static int vec_reserve(stmt_vec *sv, int need) {
+  if (need <= sv->cap) return 0;
+  int nc = sv->cap ? sv->cap * 2 : 8;
+  while (nc < need) nc *= 2;
+  list_hdr *h = sv->v ? (list_hdr *)sv->v - 1 : NULL;
+  list_hdr *nh = bg_realloc(h, sizeof *nh + (size_t)nc * sizeof *sv->v);
+  if (!nh) return -1;
+  nh->arena = NULL;
+  sv->v = (bg_stmt *)(nh + 1);
+  sv->cap = nc;
+  return 0;
+}
+
+/* Hand the arena to the array's header; afterwards bg_stmts_free(sv->v, sv->n) frees all. */
+static void vec_finish(stmt_vec *sv) {
+  if (!sv->v && sv->arena && vec_reserve(sv, 1)) {
+    bg_arena_free(sv->arena); /* nothing refers to it: no statement was stored */
+    sv->arena = NULL;
+    return;
+  }
+  if (sv->v) ((list_hdr *)sv->v - 1)->arena = sv->arena;
+  sv->arena = NULL;
+}
+
+/* Grow an arena array *arr (of *cap elements of size elem) to hold need elements. */
+static int arena_grow(bg_parser *P, void **arr, int *cap, int need, size_t elem) {
+  if (need <= *cap) return 0;
+  int nc = *cap ? *cap * 2 : 4;
+  while (nc < need) nc *= 2;
+  void *p = bg_arena_alloc(P->ar, (size_t)nc * elem);
+  if (!p) return -1;
+  if (*arr) memcpy(p, *arr, (size_t)*cap * elem);
+  *arr = p;
+  *cap = nc;
+  return 0;
+}
+
 static bg_stmt *push_stmt(bg_parser *P, stmt_vec *sv) {
-  if (bg_grow((void **)&sv->v, &sv->cap, sv->n + 1, sizeof *sv->v)) {
+  if (vec_reserve(sv, sv->n + 1)) {
     if (P->status == 0) P->status = bg_error(P->m, BG_ENOMEM, NULL, "out of memory");
     return NULL;
   }
@@ -278,24 +315,11 @@ static bg_stmt *push_stmt(bg_parser *P, stmt_vec *sv) {
 }
 
 void bg_stmts_free(bg_stmt *s, int n) {
-  for (int i = 0; i < n; i++) {
-    bg_stmt *t = &s[i];
-    bg_free(t->name);
-    bg_ax_free(t->expr);
-    bg_free(t->unit);
-    for (int k = 0; k < t->rows * t->cols; k++) bg_ax_free(t->matrix[k]);
-    bg_free(t->matrix);
-    bg_free(t->label);
-    for (int k = 0; k < t->nends; k++) bg_free(t->ends[k].ref);
-    bg_free(t->ends);
-    bg_free(t->target);
-    for (int k = 0; k < t->nargs; k++) {
-      bg_free(t->args[k].name);
-      bg_ax_free(t->args[k].value);
-    }
-    bg_free(t->args);
-  }
-  bg_free(s);
+  (void)n; /* everything the statements point to is in the list's arena */
+  if (!s) return;
+  list_hdr *h = (list_hdr *)s - 1;
+  bg_arena_free(h->arena);
+  bg_free(h);
 }
 
 /* valued := NAME '=' expr [UNIT...]      (param, input, output, init) */
@@ -306,7 +330,9 @@ static int stmt_valued(bg_parser *P, bg_stmt *s, int with_unit) {
   if (!s->expr) return P->status;
   s->unit_loc = TOK.loc;
   if (with_unit) {
-    s->unit = bg_lex_rest_of_line(&P->lx);
+    char *u = bg_lex_rest_of_line(&P->lx);
+    s->unit = u ? bg_arena_strndup(P->ar, u, strlen(u)) : NULL;
+    bg_free(u);
     if (!s->unit) return poom(P);
   }
   return end_of_stmt(P);
@@ -332,10 +358,7 @@ static int matrix(bg_parser *P, bg_stmt *s) {
     if (TOK.kind == TK_EOF) return perr(P, &open, "unterminated '[': expected ']'");
     bg_ax *e = expr(P);
     if (!e) return P->status;
-    if (bg_grow((void **)&s->matrix, &cap, n + 1, sizeof *s->matrix)) {
-      bg_ax_free(e);
-      return poom(P);
-    }
+    if (arena_grow(P, (void **)&s->matrix, &cap, n + 1, sizeof *s->matrix)) return poom(P);
     s->matrix[n++] = e;
     s->rows = 1;     /* provisional, so bg_stmts_free releases every entry on an error */
     s->cols = n;
@@ -438,10 +461,7 @@ static int endpoint(bg_parser *P, bg_endpoint *ep) {
     if (all) {
       ep->port = atoi(dot + 1);
       *dot = 0;
-      if (ep->port <= 0) {
-        bg_free(name);
-        return perr(P, &ep->loc, "port numbers start at 1");
-      }
+      if (ep->port <= 0) return perr(P, &ep->loc, "port numbers start at 1");
     }
   }
   ep->ref = name;
@@ -455,7 +475,7 @@ static int stmt_bond(bg_parser *P, bg_stmt *s) {
   bg_lex_next(&P->lx);
   int cap = 0;
   for (;;) {
-    if (bg_grow((void **)&s->ends, &cap, s->nends + 1, sizeof *s->ends)) return poom(P);
+    if (arena_grow(P, (void **)&s->ends, &cap, s->nends + 1, sizeof *s->ends)) return poom(P);
     bg_endpoint *ep = &s->ends[s->nends];
     memset(ep, 0, sizeof *ep);
     if (endpoint(P, ep)) return P->status;
@@ -490,7 +510,7 @@ static int stmt_use(bg_parser *P, bg_stmt *s) {
     bg_lex_next(&P->lx);
     int cap = 0;
     while (!is_op(P, ')')) {
-      if (bg_grow((void **)&s->args, &cap, s->nargs + 1, sizeof *s->args)) return poom(P);
+      if (arena_grow(P, (void **)&s->args, &cap, s->nargs + 1, sizeof *s->args)) return poom(P);
       bg_arg *a = &s->args[s->nargs];
       memset(a, 0, sizeof *a);
       if (need_name(P, "a parameter name", &a->name, &a->loc)) return P->status;
@@ -526,12 +546,24 @@ static int stmt_subsystem(bg_parser *P) {
   bg_subsys *sub = bg_calloc(1, sizeof *sub);
   if (!sub) return poom(P);
   sub->loc = loc;
-  if (need_name(P, "a subsystem name", &sub->name, &sub->loc) || end_of_stmt(P)) {
+  char *name; /* in the enclosing list's arena; the subsystem keeps its own copy */
+  if (need_name(P, "a subsystem name", &name, &sub->loc)) {
+    bg_free(sub);
+    return P->status;
+  }
+  sub->name = bg_strdup(name);
+  if (!sub->name) {
+    bg_free(sub);
+    return poom(P);
+  }
+  if (end_of_stmt(P)) {
     bg_free(sub->name);
     bg_free(sub);
     return P->status;
   }
   stmt_vec sv = {0};
+  bg_arena **outer = P->ar;
+  P->ar = &sv.arena;
   for (;;) {
     while (TOK.kind == TK_NEWLINE) bg_lex_next(&P->lx);
     if (TOK.kind == TK_EOF) {
@@ -545,6 +577,8 @@ static int stmt_subsystem(bg_parser *P) {
     }
     if (statement(P, &sv, 1)) break;
   }
+  P->ar = outer;
+  vec_finish(&sv);
   sub->stmts = sv.v;
   sub->nstmts = sv.n;
   if (P->status == 0 && add_subsys(P, sub) == 0) return 0;
@@ -579,7 +613,6 @@ static int statement(bg_parser *P, stmt_vec *sv, int in_sub) {
     bg_lex_next(&P->lx);
     char *name;
     if (need_name(P, "a model name", &name, NULL)) return P->status;
-    bg_free(name);
     return end_of_stmt(P);
   }
   struct { const char *w; bg_st_kind k; int unit; } valued[] = {
@@ -639,12 +672,14 @@ int bg_parse_source(bg_model *m, bg_source *src) {
   stmt_vec sv = {0};
   int lines = 1;
   for (const char *c = src->text; (c = strchr(c, '\n')) != NULL; c++) lines++;
-  if (bg_grow((void **)&sv.v, &sv.cap, lines, sizeof *sv.v)) return poom(P);
+  if (vec_reserve(&sv, lines)) return poom(P);
+  P->ar = &sv.arena;
   while (P->status == 0) {
     while (TOK.kind == TK_NEWLINE) bg_lex_next(&P->lx);
     if (TOK.kind == TK_EOF) break;
     statement(P, &sv, 0);
   }
+  vec_finish(&sv);
   src->stmts = sv.v;
   src->nstmts = sv.n;
   src->parsed = 1;
