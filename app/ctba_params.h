@@ -124,11 +124,12 @@ typedef enum {
     "trailing-arm length, bushing to wheel centre", "est. (0.40 - 0.55 m)")                  \
   X(L_1, "L_1", "L_1", "L_1", LENGTH, GEOMETRY, CTBA_PF_POS, 0.18,                           \
     "distance along the trailing arm from bushing to twist beam", "est. (40 % of L_T)")      \
-  X(L_0, "L_0", "L_0", "L_0", LENGTH, GEOMETRY, CTBA_PF_NONNEG, 0.10,                        \
-    "distance from trailing arm to wheel centre along the wheel axis", "est.")               \
-  X(THETA_0, "theta_0", "\\theta_0", "θ_0", ANGLE, GEOMETRY, 0, 0.20943951023931953,        \
+  X(L_0, "L_0", "L_0", "L_0", LENGTH, GEOMETRY, CTBA_PF_NONNEG, 0.15,                        \
+    "distance from trailing arm to wheel centre along the wheel axis",                       \
+    "est. (chosen with k_ty and theta_0 for typical K&C; docs/parameters.md)")               \
+  X(THETA_0, "theta_0", "\\theta_0", "θ_0", ANGLE, GEOMETRY, 0, 0.13962634015954636,        \
     "design angle of the trailing arm about y (beam end above the bushing +): couples arm "   \
-    "swing to fore-aft beam-end motion (roll steer)", "est. (12 deg; see docs/model.md)")   \
+    "swing to fore-aft beam-end motion (roll steer)", "est. (8 deg, chosen for typical roll steer; docs/model.md)")   \
   /* ---- springs and dampers ---- */                                                        \
   X(K_SF, "k_sf", "k_{sf}", "k_sf", STIFFNESS, SPRINGS, CTBA_PF_POS, 21900.0,                \
     "front suspension stiffness (wheel rate per corner)", "CommonRoad vehicle 1")            \
@@ -153,7 +154,7 @@ typedef enum {
   X(K_TRB, "k_trb", "k_{\\tau rb}", "k_τrb", ROT_STIFFNESS, BEAM, CTBA_PF_POS, 1080.0,       \
     "twist-beam torsional stiffness G J / L_b (rear roll bar)",                              \
     "Adams/Chassis twist-beam example")                                                      \
-  X(L_B, "L_b", "L_b", "L_b", LENGTH, BEAM, CTBA_PF_POS, 1.35,                               \
+  X(L_B, "L_b", "L_b", "L_b", LENGTH, BEAM, CTBA_PF_POS, 1.25,                               \
     "twist-beam length between the trailing arms", "est. (2 (w2 - L_0); range 1.3 - 1.6 m)") \
   X(EI_P, "EI_p", "EI_p", "EI_p", BENDING, BEAM, CTBA_PF_POS, 3.9e4,                         \
     "twist-beam bending stiffness, primary (y-z plane)", "Adams/Chassis twist-beam example") \
@@ -175,7 +176,7 @@ typedef enum {
     "twist-beam second moment of area, secondary plane (sets EI_s)", "none")                 \
   X(K_TX, "k_tx", "k_{\\tau x}", "k_τx", ROT_STIFFNESS, BEAM, CTBA_PF_POS, 9.0e4,            \
     "trailing-arm bushing rotational stiffness about body x", "est. placeholder, tuned later") \
-  X(K_TY, "k_ty", "k_{\\tau y}", "k_τy", ROT_STIFFNESS, BEAM, CTBA_PF_POS, 2.5e5,            \
+  X(K_TY, "k_ty", "k_{\\tau y}", "k_τy", ROT_STIFFNESS, BEAM, CTBA_PF_POS, 9.0e4,            \
     "trailing-arm bushing rotational stiffness about body z (toe)", "est. placeholder, tuned later") \
   X(B_TX, "b_tx", "b_{\\tau x}", "b_τx", ROT_DAMPING, BEAM, CTBA_PF_NONNEG, 100.0,           \
     "trailing-arm bushing rotational damping about body x", "est. placeholder, tuned later") \

@@ -249,10 +249,15 @@ int bg_causality(bg_model *m) {
     if (!cnt) continue;
     nd->state0 = k;
     for (int j = 0; j < cnt; j++) {
-      char buf[512];
-      if (cnt == 1 && (nd->kind == BG_E_I || nd->kind == BG_E_C)) snprintf(buf, sizeof buf, "%c_%s", isp ? 'p' : 'q', nd->name);
-      else snprintf(buf, sizeof buf, "%c_%s.%d", isp ? 'p' : 'q', nd->name, j + 1);
-      m->xname[k] = bg_strdup(buf);
+      size_t len = strlen(nd->name);
+      char *nm = bg_malloc(len + 16); /* "p_" NAME ".PORT" */
+      if (nm) {
+        nm[0] = isp ? 'p' : 'q';
+        nm[1] = '_';
+        memcpy(nm + 2, nd->name, len + 1);
+        if (!(cnt == 1 && (nd->kind == BG_E_I || nd->kind == BG_E_C))) snprintf(nm + 2 + len, 14, ".%d", j + 1);
+      }
+      m->xname[k] = nm;
       if (!m->xname[k]) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
       m->xnode[k] = i;
       m->xport[k] = cnt == 1 && (nd->kind == BG_E_I || nd->kind == BG_E_C) ? 0 : j + 1;

@@ -156,16 +156,15 @@ static uint64_t dbits(double v) {
   return u;
 }
 
+/* Three independent multiplies (they run in parallel) and one final mix. */
 static uint32_t hash_key(bg_op op, bg_ex a, bg_ex b, bg_ex c, double value, int index) {
-  uint64_t h = (uint64_t)op * 0x9E3779B97F4A7C15u;
-  h ^= (uint64_t)(uint32_t)a + 0x632BE59BD9B4E019u + (h << 6) + (h >> 2);
-  h ^= (uint64_t)(uint32_t)b + 0x85EBCA77C2B2AE63u + (h << 6) + (h >> 2);
-  h ^= (uint64_t)(uint32_t)c + 0xC2B2AE3D27D4EB4Fu + (h << 6) + (h >> 2);
-  h ^= dbits(value) + 0x165667B19E3779F9u + (h << 6) + (h >> 2);
-  h ^= (uint64_t)(uint32_t)index + (h << 6) + (h >> 2);
-  h ^= h >> 33;
+  uint64_t ab = (uint64_t)(uint32_t)a << 32 | (uint32_t)b;
+  uint64_t ci = (uint64_t)(uint32_t)c << 32 | (uint32_t)index;
+  uint64_t h = ab * 0x9E3779B97F4A7C15u ^ ci * 0xC2B2AE3D27D4EB4Fu ^
+               (dbits(value) + (uint64_t)op) * 0x165667B19E3779F9u;
+  h ^= h >> 29;
   h *= 0xFF51AFD7ED558CCDu;
-  h ^= h >> 33;
+  h ^= h >> 32;
   return (uint32_t)h;
 }
 

@@ -274,6 +274,9 @@ struct bg_model {
   double *pval;              /* nparams */
   double *uval;              /* ninputs */
   double *jbuf;              /* largest jacobian tape output */
+  double *wcache;            /* energy weights (bg_model_energy_weights), NULL until needed */
+  int wcache_ok;             /* wcache valid for the current parameter values */
+  struct bg_eq_cache *eqcache;   /* equilibrium solver's cache (bg_solve.h) */
   int njbuf;                 /* capacity of jbuf */
   struct bg_pending { char *name; double value; } *pending; int npending, cappending;
 };

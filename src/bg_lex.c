@@ -1,12 +1,28 @@
 /*
 ** bg_lex.c -- the lexer (see bg_lex.h).  A hand-written scanner over the NUL-terminated source:
-** one token of lookahead in lx->tok, positions counted as it goes.
+** one token of lookahead in lx->tok, positions counted as it goes.  Character classes come from
+** one table (ASCII, independent of the locale), so the name loop is a load and a test a byte.
 */
 #include "bg_lex.h"
 
-#include <ctype.h>
 #include <stdlib.h>
 #include <string.h>
+
+enum { C_ALPHA = 1, C_DIGIT = 2 };   /* C_ALPHA includes '_' */
+
+static const unsigned char cclass[256] = {
+    ['_'] = C_ALPHA,
+#define R(c) [c] = C_ALPHA, [c + 32] = C_ALPHA
+    R('A'), R('B'), R('C'), R('D'), R('E'), R('F'), R('G'), R('H'), R('I'), R('J'), R('K'), R('L'), R('M'),
+    R('N'), R('O'), R('P'), R('Q'), R('R'), R('S'), R('T'), R('U'), R('V'), R('W'), R('X'), R('Y'), R('Z'),
+#undef R
+    ['0'] = C_DIGIT, ['1'] = C_DIGIT, ['2'] = C_DIGIT, ['3'] = C_DIGIT, ['4'] = C_DIGIT,
+    ['5'] = C_DIGIT, ['6'] = C_DIGIT, ['7'] = C_DIGIT, ['8'] = C_DIGIT, ['9'] = C_DIGIT,
+};
+
+#define IS_NAME0(c) (cclass[(unsigned char)(c)] & C_ALPHA)
+#define IS_NAME(c) (cclass[(unsigned char)(c)] != 0)
+#define IS_DIGIT(c) (cclass[(unsigned char)(c)] & C_DIGIT)
 
 void bg_lex_init(bg_lexer *lx, const char *file, const char *text) {
   memset(lx, 0, sizeof *lx);
@@ -61,20 +77,18 @@ void bg_lex_next(bg_lexer *lx) {
     lx->line_start = lx->p;
     return;
   }
-  if (isalpha((unsigned char)*p) || *p == '_') {
-    while (isalnum((unsigned char)*p) || *p == '_' ||
-           (*p == '.' && (isalnum((unsigned char)p[1]) || p[1] == '_')))
-      p++;
+  if (IS_NAME0(*p)) {
+    while (IS_NAME(*p) || (*p == '.' && IS_NAME(p[1]))) p++;
     set_tok(lx, TK_NAME, s, (int)(p - s));
     lx->p = p;
     return;
   }
-  if (isdigit((unsigned char)*p) || (*p == '.' && isdigit((unsigned char)p[1]))) {
+  if (IS_DIGIT(*p) || (*p == '.' && IS_DIGIT(p[1]))) {
     char *end;
     double v = strtod(p, &end);
     /* a number followed directly by letters (other than a unit after a space) is malformed */
-    if (isalpha((unsigned char)*end) || *end == '_') {
-      while (isalnum((unsigned char)*end) || *end == '_' || *end == '.') end++;
+    if (IS_NAME0(*end)) {
+      while (IS_NAME(*end) || *end == '.') end++;
       set_tok(lx, TK_ERROR, s, (int)(end - s));
       lx->p = end;
       return;

@@ -102,6 +102,8 @@ void bg_model_free(bg_model **mp) {
   bg_free(m->pval);
   bg_free(m->uval);
   bg_free(m->jbuf);
+  bg_free(m->wcache);
+  bg_eq_cache_free(&m->eqcache);
   for (int i = 0; i < m->npending; i++) bg_free(m->pending[i].name);
   bg_free(m->pending);
   bg_free(m);
@@ -239,6 +241,7 @@ int bg_model_set_param(bg_model *m, int i, double value) {
   if (!isfinite(value)) return bg_error(m, BG_EVALUE, NULL, "parameter '%s' must be a finite number", m->params[i].name);
   m->params[i].overridden = 1;
   m->params[i].value = value;
+  m->wcache_ok = 0;
   return bg_params_evaluate(m);
 }
 
@@ -323,11 +326,18 @@ int bg_model_outputs(bg_model *m, double t, const double *x, double *y) {
 int bg_model_energy_weights(bg_model *m, double *w) {
   int rc = ready(m);
   if (rc) return rc;
-  for (int k = 0; k < m->nx; k++) {
-    bg_ex d2 = bg_dag_diff(m->dag, bg_dag_diff(m->dag, m->e_stored, BG_OP_STATE, k), BG_OP_STATE, k);
-    w[k] = bg_dag_eval(m->dag, d2, 0, NULL, m->pval, NULL, NULL);
+  if (!m->wcache_ok) {   /* symbolic second derivatives, once per set of parameter values */
+    if (!m->wcache && !(m->wcache = bg_malloc(((size_t)m->nx + 1) * sizeof(double))))
+      return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+    for (int k = 0; k < m->nx; k++) {
+      bg_ex d2 = bg_dag_diff(m->dag, bg_dag_diff(m->dag, m->e_stored, BG_OP_STATE, k), BG_OP_STATE, k);
+      m->wcache[k] = bg_dag_eval(m->dag, d2, 0, NULL, m->pval, NULL, NULL);
+    }
+    if (bg_dag_failed(m->dag)) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+    m->wcache_ok = 1;
   }
-  return bg_dag_failed(m->dag) ? bg_error(m, BG_ENOMEM, NULL, "out of memory") : 0;
+  memcpy(w, m->wcache, (size_t)m->nx * sizeof(double));
+  return 0;
 }
 
 int bg_model_initial_state(const bg_model *m, double *x) {
@@ -584,7 +594,8 @@ int bg_model_equilibrium(bg_model *m, double t, double *x) {
   bg_ode ode = {m->nx, ode_rhs, ode_jac, &c, (const char *const *)m->xname};
   char err[600];
   err[0] = 0;
-  rc = bg_ode_equilibrium_scaled(&ode, t, x, w, 1e-9, err, sizeof err);
+  if (!m->eqcache) m->eqcache = bg_eq_cache_new(m->nx);   /* NULL is fine: no caching */
+  rc = bg_ode_equilibrium_scaled(&ode, t, x, w, 1e-9, m->eqcache, err, sizeof err);
   bg_free(w);
   if (rc) return bg_error(m, BG_ESOLVER, NULL, "%s", err[0] ? err : "no equilibrium found");
   return 0;

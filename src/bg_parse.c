@@ -378,11 +378,19 @@ static int matrix(bg_parser *P, bg_stmt *s) {
   return 0;
 }
 
+static const struct {
+  const char *text;
+  int len;
+} kind_words[] = {
+#define X(id, text, ports, syn) {text, (int)sizeof text - 1},
+    BG_ELEM_KINDS(X)
+#undef X
+};
+
 static int kind_of(const char *w, int len) {
-  for (int k = 0; k < BG_E__COUNT; k++) {
-    const char *t = bg_ekind_text((bg_ekind)k);
-    if (t[0] == w[0] && (int)strlen(t) == len && strncmp(t, w, (size_t)len) == 0) return k;
-  }
+  for (int k = 0; k < BG_E__COUNT; k++)
+    if (kind_words[k].len == len && kind_words[k].text[0] == w[0] && memcmp(kind_words[k].text, w, (size_t)len) == 0)
+      return k;
   return -1;
 }
 

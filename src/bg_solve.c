@@ -1040,12 +1040,70 @@ static int left_null(int n, const double *Js, double *U, int *k, double *svals) 
   return 0;
 }
 
-int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const double *scale, double ftol, char *err,
-                              size_t errlen) {
+struct bg_eq_cache {
+  int n, k, valid;
+  double *Js;     /* scaled Jacobian the cache was made for (n x n) */
+  double *U;      /* left null vectors (n x k) */
+  double *pinv;   /* pseudo-inverse of [Js; U^T] (n x (n + k)) */
+};
+
+bg_eq_cache *bg_eq_cache_new(int n) {
+  bg_eq_cache *c = bg_calloc(1, sizeof *c);
+  if (!c) return NULL;
+  size_t nn = (size_t)n * (size_t)n + 1;
+  c->n = n;
+  c->Js = bg_malloc(nn * sizeof(double));
+  c->U = bg_malloc(nn * sizeof(double));
+  c->pinv = bg_malloc(2 * nn * sizeof(double));
+  if (!c->Js || !c->U || !c->pinv) bg_eq_cache_free(&c);
+  return c;
+}
+
+void bg_eq_cache_free(bg_eq_cache **cp) {
+  if (!cp || !*cp) return;
+  bg_free((*cp)->Js);
+  bg_free((*cp)->U);
+  bg_free((*cp)->pinv);
+  bg_free(*cp);
+  *cp = NULL;
+}
+
+/* pinv <- pseudo-inverse of the m x n matrix A (column-major), by SVD; rcond as dgelsd. */
+static int pseudo_inverse(int m, int n, const double *A, double *pinv) {
+  int r = m < n ? m : n;
+  double *a = bg_malloc((size_t)m * (size_t)n * sizeof *a), *u = bg_malloc((size_t)m * (size_t)r * sizeof *u);
+  double *vt = bg_malloc((size_t)r * (size_t)n * sizeof *vt), *sv = bg_malloc((size_t)r * sizeof *sv);
+  double *sb = bg_malloc(((size_t)r + 1) * sizeof *sb);
+  int rc = 0;
+  if (!a || !u || !vt || !sv || !sb) rc = BG_ENOMEM;
+  if (!rc) {
+    memcpy(a, A, (size_t)m * (size_t)n * sizeof *a);
+    if (LAPACKE_dgesvd(LAPACK_COL_MAJOR, 'S', 'S', m, n, a, m, sv, u, m, vt, r, sb) != 0) rc = BG_ESOLVER;
+  }
+  if (!rc) {
+    double cut = RCOND * (r > 0 ? sv[0] : 0);
+    memset(pinv, 0, (size_t)n * (size_t)m * sizeof *pinv);
+    for (int q = 0; q < r; q++) {
+      if (!(sv[q] > cut)) continue;
+      double inv = 1 / sv[q];
+      for (int j = 0; j < m; j++) {
+        double uj = u[(size_t)j + (size_t)q * m] * inv;
+        if (uj == 0) continue;
+        for (int i = 0; i < n; i++) pinv[(size_t)i + (size_t)j * n] += vt[(size_t)q + (size_t)i * r] * uj;
+      }
+    }
+  }
+  bg_free(a); bg_free(u); bg_free(vt); bg_free(sv); bg_free(sb);
+  return rc;
+}
+
+int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const double *scale, double ftol,
+                              bg_eq_cache *cache, char *err, size_t errlen) {
   int n = ode ? ode->n : 0, rc = 0, k = 0;
   if (err && errlen) err[0] = 0;
   if ((rc = ode_check(ode, err, errlen)) != 0) return rc;
   if (!ode->jac || n == 0) return bg_ode_equilibrium(ode, t, x, ftol, err, errlen);
+  if (cache && cache->n != n) cache = NULL;
   if (!(ftol > 0)) ftol = 1e-9;
   int m = n;   /* rows of the stacked system: n + k, at most 2n */
   size_t nn = (size_t)n * (size_t)n;
@@ -1060,7 +1118,7 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
   memcpy(x0, x, (size_t)n * sizeof *x);
   eq_ctx e = {ode, t, 0, -1};
   double *s = NULL, *work = NULL;
-  lapack_int *iwork = NULL;
+  lapack_int *iwork = NULL, lwork = 0;
   const char *why = NULL;
   if (eq_f(&e, x, f)) {
     why = "the right-hand side cannot be evaluated at the initial guess";
@@ -1075,8 +1133,12 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
     }
     for (int j = 0; j < n; j++)
       for (int i = 0; i < n; i++) Js[(size_t)i + (size_t)j * n] = D[i] * J[(size_t)i + (size_t)j * n] / D[j];
+    int cached = cache && cache->valid && memcmp(cache->Js, Js, nn * sizeof *Js) == 0;
     if (iter == 0) {
-      if ((rc = left_null(n, Js, U, &k, sv))) {
+      if (cached) {
+        k = cache->k;
+        memcpy(U, cache->U, (size_t)k * (size_t)n * sizeof *U);
+      } else if ((rc = left_null(n, Js, U, &k, sv))) {
         why = rc == BG_ENOMEM ? "out of memory" : "the singular value decomposition did not converge";
         goto fail;
       }
@@ -1085,12 +1147,30 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
         return bg_ode_equilibrium(ode, t, x, ftol, err, errlen);
       }
       m = n + k;
-      /* workspace for dgelsd on an m x n system */
+    }
+    if (cached && cache->k == k) {
+      /* same matrix as the cached one: the step is a product with its pseudo-inverse */
+      for (int i = 0; i < n; i++) b[i] = -D[i] * f[i];
+      for (int c = 0; c < k; c++) {
+        double acc = 0;
+        for (int j = 0; j < n; j++) acc += U[(size_t)j + (size_t)c * n] * D[j] * (x0[j] - x[j]);
+        b[n + c] = acc;
+      }
+      for (int i = 0; i < n; i++) {
+        double acc = 0;
+        for (int j = 0; j < m; j++) acc += cache->pinv[(size_t)i + (size_t)j * n] * b[j];
+        xt[i] = acc;
+      }
+      memcpy(b, xt, (size_t)n * sizeof *b);
+      goto step;
+    }
+    if (!s) {   /* dgelsd workspace for the m x n system */
       double q = 0, dummy = 0;
       lapack_int qi = 0, r = 0;
       LAPACKE_dgelsd_work(LAPACK_COL_MAJOR, m, n, 1, &dummy, m, &dummy, m, &dummy, RCOND, &r, &q, -1, &qi);
+      lwork = (lapack_int)q + 1;
       s = bg_malloc(((size_t)n + 1) * sizeof *s);
-      work = bg_malloc(((size_t)q + 1) * sizeof *work);
+      work = bg_malloc((size_t)lwork * sizeof *work);
       iwork = bg_malloc(((size_t)qi + 32 * (size_t)n + 64) * sizeof *iwork);
       if (!s || !work || !iwork) {
         why = "out of memory";
@@ -1108,14 +1188,21 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
       for (int j = 0; j < n; j++) acc += U[(size_t)j + (size_t)c * n] * D[j] * (x0[j] - x[j]);
       b[n + c] = acc;
     }
-    double q = 0, dummy = 0;
-    lapack_int qi = 0, r = 0;
-    LAPACKE_dgelsd_work(LAPACK_COL_MAJOR, m, n, 1, &dummy, m, &dummy, m, &dummy, RCOND, &r, &q, -1, &qi);
-    lapack_int info = LAPACKE_dgelsd_work(LAPACK_COL_MAJOR, m, n, 1, A, m, b, m, s, RCOND, &r, work, (lapack_int)q, iwork);
+    if (cache && iter == 0) {   /* remember this matrix and its pseudo-inverse for the next call */
+      if (pseudo_inverse(m, n, A, cache->pinv) == 0) {
+        memcpy(cache->Js, Js, nn * sizeof *Js);
+        memcpy(cache->U, U, (size_t)k * (size_t)n * sizeof *U);
+        cache->k = k;
+        cache->valid = 1;
+      } else cache->valid = 0;
+    }
+    lapack_int r = 0;
+    lapack_int info = LAPACKE_dgelsd_work(LAPACK_COL_MAJOR, m, n, 1, A, m, b, m, s, RCOND, &r, work, lwork, iwork);
     if (info != 0) {
       why = "the least-squares step failed";
       goto fail;
     }
+  step:;
     /* damped step in x = D^-1 y */
     double f0 = 0;
     for (int i = 0; i < n; i++) f0 += D[i] * D[i] * f[i] * f[i];

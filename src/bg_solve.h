@@ -62,9 +62,15 @@ int bg_ode_equilibrium(const bg_ode *ode, double t, double *x, double ftol, char
 ** guess is singular, its left null vectors c (c^T f = 0 for all x: dependent storage, conserved
 ** momenta) fix c^T x at its initial value, so the equilibrium is the one the dynamics reach from
 ** x.  scale[n] (may be NULL) are positive state weights (sqrt of the energy Hessian's diagonal)
-** that make the rank decision scale-free.  Needs ode->jac. */
+** that make the rank decision scale-free.  Needs ode->jac.
+** cache (may be NULL; from bg_eq_cache_new) keeps the null space and the pseudo-inverse of the
+** step matrix between calls: when the Jacobian is unchanged (a linear model solved for many
+** inputs, as on a K&C rig) a Newton step is one matrix-vector product. */
+typedef struct bg_eq_cache bg_eq_cache;
+bg_eq_cache *bg_eq_cache_new(int n);        /* NULL when out of memory */
+void bg_eq_cache_free(bg_eq_cache **c);     /* accepts NULL; clears *c */
 int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const double *scale, double ftol,
-                              char *err, size_t errlen);
+                              bg_eq_cache *cache, char *err, size_t errlen);
 
 /* Eigenvalues of the real n x n column-major matrix A (LAPACK dgeev); A is not modified.
 ** re[n], im[n] receive the eigenvalues sorted by increasing |lambda|, conjugate pairs adjacent

@@ -205,8 +205,8 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   unsigned char *fl = NULL;
   int *uses = NULL;
   noderef *ref = NULL;
-  pending *pd = NULL, *sorted = NULL;
-  int32_t *cnt = NULL, *freel = NULL;
+  pending *pd = NULL;
+  int32_t *cnt = NULL, *freel = NULL, *order = NULL;
   if (!t) return NULL;
   t->nroots = nroots;
   int n = mark_reachable(d, roots, nroots, &fl, &uses);
@@ -240,9 +240,9 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   t->fix = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fix);
   ref = bg_malloc((size_t)(n ? n : 1) * sizeof *ref);
   pd = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *pd);
-  sorted = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *sorted);
+  order = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *order);
   freel = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *freel);
-  if (!t->ent || !t->bat || !t->kval || !t->zeros || !t->fix || !ref || !pd || !sorted || !freel)
+  if (!t->ent || !t->bat || !t->kval || !t->zeros || !t->fix || !ref || !pd || !order || !freel)
     goto fail;
 
   /* where each value lives: roots computed by an entry go to out[first position] */
@@ -326,25 +326,26 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
     pd[ip++] = p;
   }
 
-  /* schedule: stable counting sort by group, then by level -> (level, group, id) */
+  /* schedule: stable counting sort by group, then by level -> order = (level, group, id) */
   int nb = nlevel > nkey ? nlevel : nkey;
+  int32_t *by_key = freel; /* free list unused until the allocator runs */
   cnt = bg_calloc((size_t)nb + 1, sizeof *cnt);
   if (!cnt) goto fail;
   for (int i = 0; i < ninstr; i++) cnt[pd[i].key + 1]++;
   for (int b = 0; b < nb; b++) cnt[b + 1] += cnt[b];
-  for (int i = 0; i < ninstr; i++) sorted[cnt[pd[i].key]++] = pd[i];
+  for (int i = 0; i < ninstr; i++) by_key[cnt[pd[i].key]++] = i;
   memset(cnt, 0, ((size_t)nb + 1) * sizeof *cnt);
-  for (int i = 0; i < ninstr; i++) cnt[sorted[i].level + 1]++;
+  for (int i = 0; i < ninstr; i++) cnt[pd[i].level + 1]++;
   for (int b = 0; b < nb; b++) cnt[b + 1] += cnt[b];
-  for (int i = 0; i < ninstr; i++) pd[cnt[sorted[i].level]++] = sorted[i];
+  for (int i = 0; i < ninstr; i++) order[cnt[pd[by_key[i]].level]++] = by_key[i];
 
   /* register allocation: operands dying here free their slots before the result takes one */
   for (int i = 0; i < ninstr; i++)
     for (int j = 0; j < 4; j++)
-      if (pd[i].opnd[j] >= 0) ref[pd[i].opnd[j]].last = i;
+      if (pd[order[i]].opnd[j] >= 0) ref[pd[order[i]].opnd[j]].last = i;
   int nfree = 0, nw = 0;
   for (int i = 0; i < ninstr; i++) {
-    pending *p = &pd[i];
+    pending *p = &pd[order[i]];
     int32_t ix[5] = {0, 0, 0, 0, 0};
     uint8_t ar[5] = {0, 0, 0, 0, 0};
     for (int j = 0; j < 4; j++) {
@@ -385,7 +386,7 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   bg_free(uses);
   bg_free(ref);
   bg_free(pd);
-  bg_free(sorted);
+  bg_free(order);
   bg_free(cnt);
   bg_free(freel);
   return t;
@@ -394,7 +395,7 @@ fail:
   bg_free(uses);
   bg_free(ref);
   bg_free(pd);
-  bg_free(sorted);
+  bg_free(order);
   bg_free(cnt);
   bg_free(freel);
   bg_tape_free(t);

@@ -313,7 +313,11 @@ static void test_brake_mirror(void **state) {
   size_t n = ctba_table_nrows(lt);
   const double *tl = ctba_table_column(lt, (size_t)ctba_table_find(lt, "toe_l"));
   const double *tr = ctba_table_column(lt, (size_t)ctba_table_find(lt, "toe_r"));
-  for (size_t i = 0; i < n; i++) assert_true(fabs(tl[i] + tr[i]) <= 1e-9 * (fabs(tl[i]) + 1e-9));
+  /* round-off scale: 1e-9 of the largest toe on the curve (at zero load the toe is itself
+  ** round-off, so a pointwise relative bound would be meaningless there) */
+  double tmax = 0;
+  for (size_t i = 0; i < n; i++) tmax = fmax(tmax, fabs(tl[i]));
+  for (size_t i = 0; i < n; i++) assert_true(fabs(tl[i] + tr[i]) <= 1e-9 * tmax);
   free_all(res);
   ctba_ctx_free(&ctx);
 }
