@@ -1063,6 +1063,19 @@ int ctba_figure_markers(ctba_figure *f, int panel_index, const char *label, cons
 
 /* Data range of a panel over finite points, widened by a margin; a flat or empty range gets
 ** a band around its value. */
+/* A "nice" tick spacing (1, 2 or 5 times a power of ten) giving about five intervals. */
+static double nice_tick(double span) {
+  if (!(span > 0) || !isfinite(span)) return 1.0;
+  double raw = span / 5, p = pow(10, floor(log10(raw))), f = raw / p;
+  return (f < 1.5 ? 1 : f < 3.5 ? 2 : f < 7.5 ? 5 : 10) * p;
+}
+
+/* Decimals needed to print multiples of tick distinctly. */
+static int tick_decimals(double tick) {
+  int d = (int)ceil(-log10(tick) - 1e-9);
+  return d < 0 ? 0 : d > 8 ? 8 : d;
+}
+
 static void panel_range(const panel *p, double r[4]) {
   double lo[2] = {HUGE_VAL, HUGE_VAL}, hi[2] = {-HUGE_VAL, -HUGE_VAL};
   static const double margin[2] = {0.02, 0.06};
@@ -1228,7 +1241,7 @@ static void draw_legend(const panel *p, PLINT position) {
 static void draw_figure(const ctba_figure *f) {
   /* Margins in page fractions, converted from a fixed size in pixels so that text fits at any
   ** figure size. */
-  double ml = 78.0 / f->width, mr = 18.0 / f->width;
+  double ml = 96.0 / f->width, mr = 18.0 / f->width;
   double mt = 34.0 / f->height, mb = 60.0 / f->height;
   double top = f->title ? 1.0 - 34.0 / f->height : 1.0;
   double cw = 1.0 / f->ncols, ch = top / f->nrows;
@@ -1270,10 +1283,28 @@ static void draw_figure(const ctba_figure *f) {
       for (k = 0; k < p->ns; k++) draw_series(&p->s[k]);
       plcol0(COL_FG);
       plwidth(1.0);
-      plbox("bcnst", 0.0, 0, "bcnstv", 0.0, 0);
+      {
+        /* explicit tick spacing and label decimals per axis, so a narrow range (a speed held
+        ** at 65 km/h within 0.1 km/h) gets distinct tick labels */
+        double tx = nice_tick(r[1] - r[0]), ty = nice_tick(r[3] - r[2]);
+        plsxax(8, 0);
+        plsyax(8, 0);
+        plprec(1, tick_decimals(tx));
+        plbox("bcnst", tx, 0, "", 0.0, 0);
+        plprec(1, tick_decimals(ty));
+        plbox("", 0.0, 0, "bcnstv", ty, 0);
+        plprec(0, 0);
+      }
       if (p->title) plmtex("t", 0.9, 0.5, 0.5, p->title);
       if (p->xlabel) plmtex("b", 3.2, 0.5, 0.5, p->xlabel);
-      if (p->ylabel) plmtex("l", 4.6, 0.5, 0.5, p->ylabel);
+      if (p->ylabel) {
+        /* clear the widest tick label: sign, integer digits, point and decimals */
+        double big = fmax(fabs(r[2]), fabs(r[3]));
+        int dec = tick_decimals(nice_tick(r[3] - r[2]));
+        int chars = (big >= 1 ? (int)floor(log10(big)) + 1 : 1) + (dec ? dec + 1 : 0) + (r[2] < 0 ? 1 : 0);
+        double disp = 2.2 + 0.75 * chars;
+        plmtex("l", disp < 3.2 ? 3.2 : disp, 0.5, 0.5, p->ylabel);
+      }
       if (nlegend) draw_legend(p, position);
     }
 }
