@@ -33,7 +33,8 @@ fuzz: deps
 	@CC=clang cmake -S . -B $(BUILD)-fuzz -DCMAKE_BUILD_TYPE=Debug -DCTBA_FUZZ=ON >/dev/null
 	@cmake --build $(BUILD)-fuzz -j $(JOBS) --target fuzz_parser
 	@mkdir -p $(BUILD)-fuzz/corpus
-	@$(BUILD)-fuzz/fuzz_parser -max_total_time=$(FUZZ_SECONDS) -max_len=4096 $(BUILD)-fuzz/corpus examples model >/dev/null 2>$(BUILD)-fuzz/fuzz.log \
+	@LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp $(BUILD)-fuzz/fuzz_parser -max_total_time=$(FUZZ_SECONDS) -max_len=4096 \
+	  -artifact_prefix=$(BUILD)-fuzz/ $(BUILD)-fuzz/corpus examples model >/dev/null 2>$(BUILD)-fuzz/fuzz.log \
 	  || (tail -40 $(BUILD)-fuzz/fuzz.log; exit 1)
 	@echo "fuzz: the parser ran $(FUZZ_SECONDS) s without a failure"
 

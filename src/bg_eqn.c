@@ -50,8 +50,19 @@ typedef struct {
   char var;          /* local variable name, 0 none */
   bg_ex var_ex;
   conv_mode mode;
-  const char *what;  /* "law of I 'm'" for messages */
+  const char *what;  /* "output 'y'" for messages, or NULL: then the law of node 'node' */
+  int node;
+  const char *part;  /* "law" or "matrix" when what is NULL */
 } conv_ctx;
+
+/* The description of what is being converted, formatted only when a message needs it. */
+static const char *what_of(eqb *E, const conv_ctx *cx) {
+  static char buf[400];
+  if (cx->what) return cx->what;
+  bg_node_t *nd = &E->m->nodes[cx->node];
+  snprintf(buf, sizeof buf, "the %s of %s '%s'", cx->part, bg_ekind_synopsis(nd->kind), nd->name);
+  return buf;
+}
 
 static bg_ex eff(eqb *E, int b);
 static bg_ex flw(eqb *E, int b);
@@ -109,21 +120,21 @@ static bg_ex conv_name(eqb *E, const bg_ax *a, bg_scope *s, const conv_ctx *cx) 
       }
       default: break;
     }
-    if (cx->mode == MODE_PARAM) fail(E, BG_ENAME, &a->loc, "'%s' cannot be used in %s: only numbers and parameters", a->name, cx->what);
-    else if (cx->mode == MODE_TIME) fail(E, BG_ENAME, &a->loc, "'%s' cannot be used in %s: only t, numbers and parameters", a->name, cx->what);
-    else fail(E, BG_ENAME, &a->loc, "'%s' cannot be used as a value in %s", a->name, cx->what);
+    if (cx->mode == MODE_PARAM) fail(E, BG_ENAME, &a->loc, "'%s' cannot be used in %s: only numbers and parameters", a->name, what_of(E, cx));
+    else if (cx->mode == MODE_TIME) fail(E, BG_ENAME, &a->loc, "'%s' cannot be used in %s: only t, numbers and parameters", a->name, what_of(E, cx));
+    else fail(E, BG_ENAME, &a->loc, "'%s' cannot be used as a value in %s", a->name, what_of(E, cx));
     return BG_EX_NONE;
   }
   if (strcmp(a->name, "t") == 0 && cx->mode != MODE_PARAM) return bg_dag_leaf(d, BG_OP_TIME, 0);
   if (strcmp(a->name, "pi") == 0) return bg_dag_const(d, 3.14159265358979323846);
-  fail(E, BG_ENAME, &a->loc, "unknown name '%s' in %s", a->name, cx->what);
+  fail(E, BG_ENAME, &a->loc, "unknown name '%s' in %s", a->name, what_of(E, cx));
   return BG_EX_NONE;
 }
 
 static bg_ex conv_sense(eqb *E, const bg_ax *a, bg_scope *s, const conv_ctx *cx) {
   const char *fn = a->name;
   if (cx->mode != MODE_SIGNAL) {
-    fail(E, BG_ENAME, &a->loc, "%s() cannot be used in %s: it senses the bond graph", fn, cx->what);
+    fail(E, BG_ENAME, &a->loc, "%s() cannot be used in %s: it senses the bond graph", fn, what_of(E, cx));
     return BG_EX_NONE;
   }
   if (a->nargs != 1 || a->args[0]->kind != AX_NAME) {
@@ -214,7 +225,7 @@ static bg_ex conv(eqb *E, const bg_ax *a, bg_scope *s, const conv_ctx *cx) {
         for (int k = 0; k < a->nargs; k++) v[k] = conv(E, a->args[k], s, cx);
         return bg_dag_op(d, funcs[i].op, v[0], v[1], v[2]);
       }
-      fail(E, BG_ENAME, &a->loc, "unknown function '%s' in %s", a->name, cx->what);
+      fail(E, BG_ENAME, &a->loc, "unknown function '%s' in %s", a->name, what_of(E, cx));
       return BG_EX_NONE;
     }
   }
@@ -341,9 +352,7 @@ static bg_ex sgn(eqb *E, double s, bg_ex e) { return s > 0 ? e : bg_dag_neg(E->d
 
 static bg_ex law_ex(eqb *E, int n, char var, bg_ex var_ex) {
   bg_node_t *nd = &E->m->nodes[n];
-  char what[300];
-  snprintf(what, sizeof what, "the law of %s '%s'", bg_ekind_synopsis(nd->kind), nd->name);
-  conv_ctx cx = {var, var_ex, MODE_SIGNAL, what};
+  conv_ctx cx = {var, var_ex, MODE_SIGNAL, NULL, n, "law"};
   if (var) return conv(E, nd->law_ax, nd->scope, &cx);
   if (E->modulus[n] == BG_EX_NONE) E->modulus[n] = conv(E, nd->law_ax, nd->scope, &cx);
   return E->modulus[n];
@@ -351,9 +360,7 @@ static bg_ex law_ex(eqb *E, int n, char var, bg_ex var_ex) {
 
 static bg_ex matrix_entry(eqb *E, int n, int i, int j) {
   bg_node_t *nd = &E->m->nodes[n];
-  char what[300];
-  snprintf(what, sizeof what, "the matrix of %s '%s'", bg_ekind_synopsis(nd->kind), nd->name);
-  conv_ctx cx = {0, BG_EX_NONE, MODE_SIGNAL, what};
+  conv_ctx cx = {0, BG_EX_NONE, MODE_SIGNAL, NULL, n, "matrix"};
   return conv(E, nd->matrix[i * nd->n + j], nd->scope, &cx);
 }
 
@@ -675,7 +682,7 @@ int bg_equations(bg_model *m) {
     bg_output *o = &m->outputs[i];
     char what[300];
     snprintf(what, sizeof what, "output '%s'", o->name);
-    conv_ctx cx = {0, BG_EX_NONE, MODE_SIGNAL, what};
+    conv_ctx cx = {0, BG_EX_NONE, MODE_SIGNAL, what, 0, NULL};
     bg_ex y = conv(E, o->ax, o->scope, &cx);
     if (o->factor != 1 || o->offset != 0)
       y = bg_dag_div(d, bg_dag_sub(d, y, bg_dag_const(d, o->offset)), bg_dag_const(d, o->factor));
@@ -685,7 +692,7 @@ int bg_equations(bg_model *m) {
     bg_input *u = &m->inputs[i];
     char what[300];
     snprintf(what, sizeof what, "input '%s'", u->name);
-    conv_ctx cx = {0, BG_EX_NONE, MODE_TIME, what};
+    conv_ctx cx = {0, BG_EX_NONE, MODE_TIME, what, 0, NULL};
     bg_ex v = conv(E, u->ax, u->scope, &cx);
     if (u->factor != 1 || u->offset != 0) v = bg_dag_add(d, bg_dag_mul(d, v, bg_dag_const(d, u->factor)), bg_dag_const(d, u->offset));
     m->uex[i] = v;
@@ -696,7 +703,7 @@ int bg_equations(bg_model *m) {
     if (nd->init_ax && !m->xport[k]) {
       char what[300];
       snprintf(what, sizeof what, "the initial value of '%s'", nd->name);
-      conv_ctx cx = {0, BG_EX_NONE, MODE_PARAM, what};
+      conv_ctx cx = {0, BG_EX_NONE, MODE_PARAM, what, 0, NULL};
       m->x0ex[k] = conv(E, nd->init_ax, nd->init_scope, &cx);
     }
   }

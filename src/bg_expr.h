@@ -139,7 +139,8 @@ int bg_tape_nroots(const bg_tape *t);
 int bg_tape_ninstr(const bg_tape *t);
 size_t bg_tape_work_size(const bg_tape *t);   /* doubles of scratch bg_tape_eval needs */
 
-/* Evaluate: returns 0.  work must hold bg_tape_work_size() doubles. */
+/* Evaluate: returns 0.  work must hold bg_tape_work_size() doubles; out must not overlap x, p,
+** u or work (later steps read earlier roots back from out). */
 int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
                  double *work, double *out);
 

@@ -133,7 +133,6 @@ typedef struct bg_source {
 
 /* Parse src->text; appends subsystems to m.  Returns status (message in m). */
 int bg_parse_source(bg_model *m, bg_source *src);
-void bg_ax_free(bg_ax *e);
 void bg_stmts_free(bg_stmt *s, int n);
 
 /* ---- flat bond graph ------------------------------------------------------------------------ */

@@ -497,8 +497,8 @@ void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud)
   if (!t || !out) return;
   fprintf(out, "; tape: %d instructions in %d batches, %d work slots, %d constants, %d roots\n",
           t->ninstr, t->nbatch, t->nwork, t->nconst, t->nroots);
-  fprintf(out, "; r0..r%d work, r%d..r%d out[], then the leaves (read in place)\n", t->nwork - 1,
-          t->nwork, t->nwork + t->nroots - 1);
+  fprintf(out, "; registers: %d work, then out[0..%d) from r%d, then the leaves (read in place)\n",
+          t->nwork, t->nroots, t->nwork);
   explain_ctx c = {t, namer, ud, {NULL, NULL, NULL}, 0, 0};
   size_t nz = 0;
   const entry *e = t->ent;
