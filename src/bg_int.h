@@ -276,6 +276,10 @@ struct bg_model {
   double *wcache;            /* energy weights (bg_model_energy_weights), NULL until needed */
   int wcache_ok;             /* wcache valid for the current parameter values */
   struct bg_eq_cache *eqcache;   /* equilibrium solver's cache (bg_solve.h) */
+  /* hoisted parameter expressions: the tapes read them as PARAM leaves nparams + k, evaluated
+  ** once per change of the parameters instead of at every evaluation */
+  bg_ex *dexpr; int nderived, capderived;
+  bg_ex *hoist_memo; int nhoist_memo;
   int njbuf;                 /* capacity of jbuf */
   struct bg_pending { char *name; double value; } *pending; int npending, cappending;
 };

@@ -103,6 +103,8 @@ void bg_model_free(bg_model **mp) {
   bg_free(m->uval);
   bg_free(m->jbuf);
   bg_free(m->wcache);
+  bg_free(m->dexpr);
+  bg_free(m->hoist_memo);
   bg_eq_cache_free(&m->eqcache);
   for (int i = 0; i < m->npending; i++) bg_free(m->pending[i].name);
   bg_free(m->pending);
@@ -172,8 +174,79 @@ int bg_model_load_string(bg_model *m, const char *name, const char *text, int to
 
 /* ---- compile ------------------------------------------------------------------------------ */
 
+/* ---- hoisting: subexpressions of parameters alone leave the tapes ----------------------
+** A node that depends on no state, input, time or unknown is a function of the parameters only:
+** it becomes a derived parameter (a PARAM leaf past the model's own), computed by
+** update_derived() when the parameters change.  A division by such an expression becomes a
+** product with its hoisted reciprocal.  The DAG keeps the original expressions (printing, C),
+** only the tapes see the rewritten ones. */
+
+static int param_only(const bg_dag *d, bg_ex e) {
+  return !bg_dag_depends(d, e, BG_OP_STATE, -1) && !bg_dag_depends(d, e, BG_OP_INPUT, -1) &&
+         !bg_dag_depends(d, e, BG_OP_TIME, -1) && !bg_dag_depends(d, e, BG_OP_UNKNOWN, -1);
+}
+
+static bg_ex derived_leaf(bg_model *m, bg_ex e) {
+  for (int k = 0; k < m->nderived; k++)
+    if (m->dexpr[k] == e) return bg_dag_leaf(m->dag, BG_OP_PARAM, m->nparams + k);
+  if (bg_grow((void **)&m->dexpr, &m->capderived, m->nderived + 1, sizeof *m->dexpr)) return BG_EX_NONE;
+  m->dexpr[m->nderived++] = e;
+  return bg_dag_leaf(m->dag, BG_OP_PARAM, m->nparams + m->nderived - 1);
+}
+
+static bg_ex hoist(bg_model *m, bg_ex e) {
+  bg_dag *d = m->dag;
+  if (e == BG_EX_NONE) return e;
+  if (e < m->nhoist_memo && m->hoist_memo[e] != BG_EX_NONE) return m->hoist_memo[e];
+  const bg_node *nd = bg_dag_node(d, e);
+  bg_op op = nd->op;
+  bg_ex a = nd->a, b = nd->b, c = nd->c, r;
+  if (bg_op_arity(op) == 0) r = e;
+  else if (param_only(d, e)) r = derived_leaf(m, e);
+  else if (op == BG_OP_DIV && param_only(d, b) && !bg_dag_is_const(d, b, NULL))
+    r = bg_dag_mul(d, hoist(m, a), derived_leaf(m, bg_dag_div(d, bg_dag_const(d, 1), b)));
+  else {
+    bg_ex ha = hoist(m, a), hb = hoist(m, b), hc = hoist(m, c);
+    r = bg_dag_op(d, op, ha, hb, hc);
+  }
+  if (e < m->nhoist_memo) m->hoist_memo[e] = r;
+  return r;
+}
+
+/* Derived parameter values into pval[nparams ...]. */
+static void update_derived(bg_model *m) {
+  for (int k = 0; k < m->nderived; k++)
+    m->pval[m->nparams + k] = bg_dag_eval(m->dag, m->dexpr[k], 0, NULL, m->pval, NULL, NULL);
+}
+
+/* Rewrite roots for a tape; grows pval for new derived parameters and fills them in. */
+static int hoist_roots(bg_model *m, const bg_ex *in, int n, bg_ex *out) {
+  int size = bg_dag_size(m->dag);
+  if (size > m->nhoist_memo) {
+    bg_ex *memo = bg_realloc(m->hoist_memo, ((size_t)size + 1) * sizeof *memo);
+    if (!memo) return BG_ENOMEM;
+    for (int i = m->nhoist_memo; i < size; i++) memo[i] = BG_EX_NONE;
+    m->hoist_memo = memo;
+    m->nhoist_memo = size;
+  }
+  for (int i = 0; i < n; i++) out[i] = hoist(m, in[i]);
+  if (bg_dag_failed(m->dag)) return BG_ENOMEM;
+  double *pv = bg_realloc(m->pval, ((size_t)m->nparams + (size_t)m->nderived + 1) * sizeof *pv);
+  if (!pv) return BG_ENOMEM;
+  m->pval = pv;
+  update_derived(m);
+  return 0;
+}
+
 static bg_tape *tape_of(bg_model *m, const bg_ex *roots, int n) {
-  bg_tape *t = bg_tape_compile(m->dag, roots, n);
+  bg_ex *h = bg_malloc(((size_t)n + 1) * sizeof *h);
+  if (!h) return NULL;
+  if (hoist_roots(m, roots, n, h)) {
+    bg_free(h);
+    return NULL;
+  }
+  bg_tape *t = bg_tape_compile(m->dag, h, n);
+  bg_free(h);
   if (t && bg_tape_work_size(t) > m->nwork) {
     double *w = bg_realloc(m->work, bg_tape_work_size(t) * sizeof(double));
     if (!w) {
@@ -242,7 +315,9 @@ int bg_model_set_param(bg_model *m, int i, double value) {
   m->params[i].overridden = 1;
   m->params[i].value = value;
   m->wcache_ok = 0;
-  return bg_params_evaluate(m);
+  int rc = bg_params_evaluate(m);
+  if (!rc && m->pval) update_derived(m);
+  return rc;
 }
 
 int bg_model_set(bg_model *m, const char *name, double value) {

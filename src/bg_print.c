@@ -43,7 +43,14 @@ const char *bg_leaf_name(void *ud, bg_op op, int index) {
   const char *s = "?";
   switch (op) {
     case BG_OP_STATE: s = index < m->nx ? m->xname[index] : "?"; break;
-    case BG_OP_PARAM: s = index < m->nparams ? m->params[index].name : "?"; break;
+    case BG_OP_PARAM:
+      if (index >= m->nparams) {   /* a hoisted parameter expression (tapes only) */
+        char *o = c->buf[c->k++ & 3];
+        snprintf(o, 512, "d%d", index - m->nparams);
+        return o;
+      }
+      s = m->params[index].name;
+      break;
     case BG_OP_INPUT: s = index < m->ninputs ? m->inputs[index].name : "?"; break;
     case BG_OP_TIME: s = "t"; break;
     case BG_OP_UNKNOWN: {
