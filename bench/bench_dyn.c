@@ -9,6 +9,7 @@
 **   usage: bench_dyn [N] [RTOL ATOL]
 */
 #include "ctba.h"
+#include "bench_util.h"
 
 #include <math.h>
 #include <stdio.h>
@@ -16,16 +17,7 @@
 #include <string.h>
 #include <time.h>
 
-static double now_ms(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
 
-static int cmp(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return x < y ? -1 : x > y;
-}
 
 int main(int argc, char **argv) {
   int n = argc > 1 ? atoi(argv[1]) : 31;
@@ -59,7 +51,7 @@ int main(int argc, char **argv) {
     t[i] = now_ms() - t0;
     if (i < n - 1) ctba_step_result_free(&r);
   }
-  qsort(t, (size_t)n, sizeof *t, cmp);
+  qsort(t, (size_t)n, sizeof *t, bench_cmp_double);
   printf("step steer 65 km/h, 3 deg, 4 s (%d states, rtol %g, atol %g): median %.2f ms, min %.2f ms over %d runs"
          " (compile %.1f ms, once)\n",
          bg_model_nstates(m), o.rtol, o.atol, t[n / 2], t[0], n, t_build);

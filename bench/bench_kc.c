@@ -9,6 +9,7 @@
 ** whole.  `bench_kc N -v` also prints the metrics of the last run.
 */
 #include "ctba.h"
+#include "bench_util.h"
 #include "ctba_out.h"
 
 #include <stdio.h>
@@ -16,21 +17,8 @@
 #include <string.h>
 #include <time.h>
 
-static double now_ms(void) {
-  struct timespec ts;
-  clock_gettime(CLOCK_MONOTONIC, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec * 1e-6;
-}
 
-static int cmp_double(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return (x > y) - (x < y);
-}
 
-static double median(double *v, int n) {
-  qsort(v, (size_t)n, sizeof *v, cmp_double);
-  return n % 2 ? v[n / 2] : 0.5 * (v[n / 2 - 1] + v[n / 2]);
-}
 
 int main(int argc, char **argv) {
   int runs = argc > 1 ? atoi(argv[1]) : 21, verbose = argc > 2 && !strcmp(argv[2], "-v");

@@ -14,6 +14,8 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/stat.h>
+#include <unistd.h>
 
 static const struct { const char *text; int ports; const char *syn; } ekinds[] = {
 #define X(id, text, ports, syn) {text, ports, syn},
@@ -162,16 +164,24 @@ static bg_source *find_source(bg_model *m, const char *name) {
   return NULL;
 }
 
-static char *read_file(const char *path) {
+/* Read a model file whole.  Refuses what is not a regular file (a device would never end), a
+** file over 64 MiB and a file with NUL bytes; on failure sets the model's error (at loc, if
+** given) and returns the status. */
+int bg_read_text(bg_model *m, const char *path, const bg_loc *loc, char **out) {
+  struct stat st;
+  *out = NULL;
+  if (stat(path, &st) != 0) return bg_error(m, BG_EIO, loc, "cannot open '%s'", path);
+  if (!S_ISREG(st.st_mode)) return bg_error(m, BG_EIO, loc, "'%s' is not a regular file", path);
+  if (st.st_size > 64L * 1024 * 1024) return bg_error(m, BG_EIO, loc, "'%s' is too large for a model file", path);
   FILE *f = fopen(path, "rb");
-  if (!f) return NULL;
-  size_t cap = 4096, n = 0;
+  if (!f) return bg_error(m, BG_EIO, loc, "cannot open '%s'", path);
+  size_t cap = (size_t)st.st_size + 2, n = 0;
   char *buf = bg_malloc(cap);
   while (buf) {
     size_t r = fread(buf + n, 1, cap - n - 1, f);
     n += r;
     if (n + 1 < cap) break;
-    cap *= 2;
+    cap *= 2;   /* the file grew while being read */
     char *nb = bg_realloc(buf, cap);
     if (!nb) {
       bg_free(buf);
@@ -180,9 +190,20 @@ static char *read_file(const char *path) {
     }
     buf = nb;
   }
+  int bad = ferror(f);
   fclose(f);
-  if (buf) buf[n] = 0;
-  return buf;
+  if (!buf) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  buf[n] = 0;
+  if (bad) {
+    bg_free(buf);
+    return bg_error(m, BG_EIO, loc, "cannot read '%s'", path);
+  }
+  if (memchr(buf, 0, n)) {
+    bg_free(buf);
+    return bg_error(m, BG_ESYNTAX, loc, "'%s' is not a text file (it contains NUL bytes)", path);
+  }
+  *out = buf;
+  return 0;
 }
 
 BG_INTERNAL int bg_add_source(bg_model *m, const char *name, const char *dir, char *text, bg_source **out) {
@@ -218,8 +239,11 @@ static int import_one(bg_model *m, bg_source *from, bg_stmt *st) {
   if (from->dir[0] && st->name[0] != '/') snprintf(path, sizeof path, "%s/%s", from->dir, st->name);
   else snprintf(path, sizeof path, "%s", st->name);
   if (find_source(m, path)) return 0;
-  char *text = read_file(path);
-  if (!text) return bg_error(m, BG_EIO, &st->name_loc, "cannot import \"%s\": no such file or registered model", st->name);
+  char *text;
+  if (access(path, F_OK) != 0)
+    return bg_error(m, BG_EIO, &st->name_loc, "cannot import \"%s\": no such file or registered model", st->name);
+  int rrc = bg_read_text(m, path, &st->name_loc, &text);
+  if (rrc) return rrc;
   char dir[4096];
   snprintf(dir, sizeof dir, "%s", path);
   char *slash = strrchr(dir, '/');

@@ -285,6 +285,7 @@ struct bg_model {
 };
 
 /* elaborator (bg_graph.c) */
+int bg_read_text(bg_model *m, const char *path, const bg_loc *loc, char **out);
 int bg_elaborate(bg_model *m);
 int bg_scope_lookup(bg_scope *s, const char *name, bg_sym **out, int climb);
 /* causality (bg_causal.c) */

@@ -131,32 +131,9 @@ static int load(bg_model *m, const char *name, const char *dir, char *text, int 
 
 int bg_model_load_file(bg_model *m, const char *path) {
   if (!m || !path) return BG_EARG;
-  FILE *f = fopen(path, "rb");
-  if (!f) return bg_error(m, BG_EIO, NULL, "cannot open '%s'", path);
-  size_t cap = 8192, n = 0;
-  char *buf = bg_malloc(cap);
-  while (buf) {
-    n += fread(buf + n, 1, cap - n - 1, f);
-    if (n + 1 < cap) break;
-    cap *= 2;
-    char *nb = bg_realloc(buf, cap);
-    if (!nb) {
-      bg_free(buf);
-      buf = NULL;
-    } else buf = nb;
-  }
-  int err = ferror(f);
-  fclose(f);
-  if (!buf) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
-  if (err) {
-    bg_free(buf);
-    return bg_error(m, BG_EIO, NULL, "cannot read '%s'", path);
-  }
-  buf[n] = 0;
-  if (memchr(buf, 0, n)) {
-    bg_free(buf);
-    return bg_error(m, BG_ESYNTAX, NULL, "'%s' is not a text file (it contains NUL bytes)", path);
-  }
+  char *buf;
+  int rc = bg_read_text(m, path, NULL, &buf);
+  if (rc) return rc;
   char dir[4096];
   snprintf(dir, sizeof dir, "%s", path);
   char *slash = strrchr(dir, '/');
