@@ -104,31 +104,62 @@ int bg_model_print_causality(const bg_model *m, FILE *out) {
   return 0;
 }
 
+/* Printing in the Appendix's style: inside the other equations, the rate of a compliance's
+** displacement (a damper's velocity, say) is written dq_NAME/dt, as the paper writes q-dot,
+** instead of being expanded.  The DAG is hash-consed, so "the same expression" is "the same
+** node". */
+typedef struct {
+  const bg_model *m;
+  int latex;
+  bg_ex self;          /* the root being printed: never cut */
+  char buf[512];
+} cut_ctx;
+
+static const char *cut_rates(void *ud, bg_ex e) {
+  cut_ctx *c = ud;
+  const bg_model *m = c->m;
+  if (e == c->self) return NULL;
+  const bg_node *nd = bg_dag_node(m->dag, e);
+  if (!nd || bg_op_arity(nd->op) == 0 || nd->op == BG_OP_NEG) return NULL;
+  for (int k = 0; k < m->nx; k++) {
+    if (m->xdot[k] != e || m->xname[k][0] != 'q') continue;
+    if (c->latex) {
+      namer_ctx nc = {m, 1, {{0}}, 0};
+      snprintf(c->buf, sizeof c->buf, "\\dot{%s}", bg_leaf_name(&nc, BG_OP_STATE, k));
+    } else snprintf(c->buf, sizeof c->buf, "d%s/dt", m->xname[k]);
+    return c->buf;
+  }
+  return NULL;
+}
+
 int bg_model_print_equations(const bg_model *m, FILE *out, bg_print_format fmt) {
   if (!compiled(m)) return BG_ESTATE;
   namer_ctx c = {m, fmt == BG_PRINT_LATEX, {{0}}, 0};
+  cut_ctx cc = {m, fmt == BG_PRINT_LATEX, BG_EX_NONE, {0}};
   bg_print_style st = fmt == BG_PRINT_LATEX ? BG_STYLE_LATEX : BG_STYLE_PLAIN;
   if (fmt == BG_PRINT_LATEX) fprintf(out, "\\begin{align*}\n");
   for (int k = 0; k < m->nx; k++) {
+    cc.self = m->xdot[k];
     if (fmt == BG_PRINT_LATEX) {
       const char *nm = bg_leaf_name(&c, BG_OP_STATE, k);
       fprintf(out, "\\dot{%s} &= ", nm);
-      bg_dag_print(m->dag, m->xdot[k], out, st, bg_leaf_name, &c);
+      bg_dag_print_cut(m->dag, m->xdot[k], out, st, bg_leaf_name, &c, cut_rates, &cc);
       fprintf(out, " \\\\\n");
     } else {
       fprintf(out, "d%s/dt = ", m->xname[k]);
-      bg_dag_print(m->dag, m->xdot[k], out, st, bg_leaf_name, &c);
+      bg_dag_print_cut(m->dag, m->xdot[k], out, st, bg_leaf_name, &c, cut_rates, &cc);
       fprintf(out, "\n");
     }
   }
+  cc.self = BG_EX_NONE;
   for (int i = 0; i < m->noutputs; i++) {
     if (fmt == BG_PRINT_LATEX) {
       fprintf(out, "%s &= ", latex_name(&c, m->outputs[i].name));
-      bg_dag_print(m->dag, m->yex[i], out, st, bg_leaf_name, &c);
+      bg_dag_print_cut(m->dag, m->yex[i], out, st, bg_leaf_name, &c, cut_rates, &cc);
       fprintf(out, " \\\\\n");
     } else {
       fprintf(out, "%s = ", m->outputs[i].name);
-      bg_dag_print(m->dag, m->yex[i], out, st, bg_leaf_name, &c);
+      bg_dag_print_cut(m->dag, m->yex[i], out, st, bg_leaf_name, &c, cut_rates, &cc);
       fprintf(out, "%s%s%s\n", m->outputs[i].unit[0] ? "   [" : "", m->outputs[i].unit, m->outputs[i].unit[0] ? "]" : "");
     }
   }
