@@ -852,6 +852,20 @@ static int leads_minus(const printer *pr, bg_ex e) {
   }
 }
 
+/* Does the product/quotient e start (down its left spine) with a negative constant that can be
+** printed as a magnitude after a minus sign?  Plain and C styles only (LaTeX fractions differ). */
+static int neg_spine(const printer *pr, bg_ex e) {
+  const bg_dag *d = pr->d;
+  if (pr->style == BG_STYLE_LATEX) return 0;
+  for (int first = 1;; first = 0) {
+    if (cut_name(pr, e)) return 0;
+    const bg_node *n = &d->nodes[e];
+    if (n->op == BG_OP_CONST) return !first && signbit(n->value) && !isnan(n->value);
+    if (n->op != BG_OP_MUL && n->op != BG_OP_DIV) return 0;
+    e = n->a;
+  }
+}
+
 static int level_of(const printer *pr, bg_ex e) {
   if (cut_name(pr, e)) return P_ATOM;
   const bg_node *n = &pr->d->nodes[e];
@@ -895,6 +909,9 @@ static void expand(printer *pr, bg_ex e) {
       sub = !sub;
     } else if (!cutb && nb->op == BG_OP_CONST && signbit(nb->value) && !isnan(nb->value)) {
       push(pr, NULL, b, -1); /* level -1: print the constant's magnitude */
+      sub = !sub;
+    } else if (!cutb && neg_spine(pr, b)) {
+      push(pr, NULL, b, -2); /* level -2: a product printed with its constant's magnitude */
       sub = !sub;
     } else {
       push(pr, NULL, b, P_ADD + 1);
@@ -1039,6 +1056,18 @@ static void print_node(printer *pr, bg_ex e, int level) {
     } else {
       put(pr, buf);
     }
+    return;
+  }
+  if (level == -2 && (n->op == BG_OP_MUL || n->op == BG_OP_DIV)) {   /* a - 2*x, not a + -2*x */
+    const bg_node *na = &pr->d->nodes[n->a];
+    int mul = n->op == BG_OP_MUL;
+    if (mul && na->op == BG_OP_CONST && na->value == -1) {
+      push(pr, NULL, n->b, P_MUL);
+      return;
+    }
+    push(pr, NULL, n->b, P_MUL + 1);
+    push_text(pr, mul ? (pr->style == BG_STYLE_LATEX ? " \\cdot " : "*") : "/");
+    push(pr, NULL, n->a, na->op == BG_OP_CONST ? -1 : -2);
     return;
   }
   if (op_arities[n->op] == 0) {
