@@ -550,24 +550,29 @@ static int write_fig(const ctba_figure *f, const char *dir, const char *base, ch
   return 0;
 }
 
-/* The paper's Fig. 9 channels and more: response, rear-axle kinematics, speed. */
+/* The paper's Fig. 9 channels and more: the steering input, the response (yaw rate, lateral
+** acceleration, sideslip and roll each on its own axis: a sideslip of 0.04 deg next to a roll of
+** 2.5 deg would be a flat line), rear-axle kinematics, speed; and the tyre forces.  In the tyre
+** figure each wheel keeps one colour and line style in both panels: the normal loads are added
+** fl, fr, rl, rr, the lateral forces leave the fl and fr slots empty (zero-point series) so that
+** rl and rr line up, and the front axle (one force for both front tyres) comes fifth. */
 static int plot_hist(const ctba_table *t, const char *dir, const char *base, const char *title, char *err,
                      size_t errlen) {
   static const char *const lr[] = {"left (rl)", "right (rr)"};
-  static const char *const ax[] = {"front axle", "rear left", "rear right"};
   static const char *const corners[] = {"fl", "fr", "rl", "rr"};
-  static const char *const sr[] = {"sideslip", "roll"};
-  ctba_figure *f = ctba_figure_new(3, 2, title);
+  ctba_figure *f = ctba_figure_new(4, 2, title);
   if (!f) return set_err(err, errlen, BG_ENOMEM, "out of memory");
-  ctba_figure_set_size(f, 1100, 1000);
-  int c_yaw[] = {H_YAW}, c_ay[] = {H_AY}, c_sr[] = {H_BETA, H_ROLL}, c_sp[] = {H_SPEED};
+  ctba_figure_set_size(f, 1100, 1200);
+  int c_d[] = {H_DELTA}, c_yaw[] = {H_YAW}, c_ay[] = {H_AY}, c_b[] = {H_BETA}, c_r[] = {H_ROLL}, c_sp[] = {H_SPEED};
   int c_toe[] = {H_TOE_RL, H_TOE_RR}, c_cam[] = {H_CAM_RL, H_CAM_RR};
-  int rc = add_lines(f, t, 0, "yaw rate", "yaw rate [deg/s]", c_yaw, NULL, 1);
-  if (!rc) rc = add_lines(f, t, 1, "lateral acceleration", "a_y [m/s^2]", c_ay, NULL, 1);
-  if (!rc) rc = add_lines(f, t, 2, "sideslip and roll", "angle [deg]", c_sr, sr, 2);
+  int rc = add_lines(f, t, 0, "steering input (front road-wheel angle, left +)", "delta [deg]", c_d, NULL, 1);
+  if (!rc) rc = add_lines(f, t, 1, "yaw rate (left +)", "yaw rate [deg/s]", c_yaw, NULL, 1);
+  if (!rc) rc = add_lines(f, t, 2, "lateral acceleration (left +)", "a_y [m/s^2]", c_ay, NULL, 1);
   if (!rc) rc = add_lines(f, t, 3, "forward speed", "speed [km/h]", c_sp, NULL, 1);
-  if (!rc) rc = add_lines(f, t, 4, "rear toe (toe-in +)", "toe [deg]", c_toe, lr, 2);
-  if (!rc) rc = add_lines(f, t, 5, "rear camber (top-out +, to body)", "camber [deg]", c_cam, lr, 2);
+  if (!rc) rc = add_lines(f, t, 4, "sideslip angle at the CG", "sideslip [deg]", c_b, NULL, 1);
+  if (!rc) rc = add_lines(f, t, 5, "body roll angle", "roll [deg]", c_r, NULL, 1);
+  if (!rc) rc = add_lines(f, t, 6, "rear toe (toe-in +)", "toe [deg]", c_toe, lr, 2);
+  if (!rc) rc = add_lines(f, t, 7, "rear camber (top-out +, to body)", "camber [deg]", c_cam, lr, 2);
   if (!rc) rc = write_fig(f, dir, base, err, errlen);
   else set_err(err, errlen, rc, "cannot build the figure");
   ctba_figure_free(&f);
@@ -577,8 +582,14 @@ static int plot_hist(const ctba_table *t, const char *dir, const char *base, con
   f = ctba_figure_new(1, 2, title);
   if (!f) return set_err(err, errlen, BG_ENOMEM, "out of memory");
   ctba_figure_set_size(f, 1100, 450);
-  int c_fy[] = {H_FY_F, H_FY_RL, H_FY_RR}, c_n[] = {H_N_FL, H_N_FR, H_N_RL, H_N_RR};
-  rc = add_lines(f, t, 0, "tyre lateral forces", "F_y [N]", c_fy, ax, 3);
+  const double *tt = ctba_table_column(t, H_T);
+  size_t n = ctba_table_nrows(t);
+  int c_n[] = {H_N_FL, H_N_FR, H_N_RL, H_N_RR};
+  rc = ctba_figure_panel(f, 0, "tyre lateral forces (left +)", "time [s]", "F_y [N]");
+  for (int k = 0; k < 2 && !rc; k++) rc = ctba_figure_line(f, 0, NULL, tt, tt, 0);   /* fl, fr slots */
+  if (!rc) rc = ctba_figure_line(f, 0, "rl", tt, ctba_table_column(t, H_FY_RL), n);
+  if (!rc) rc = ctba_figure_line(f, 0, "rr", tt, ctba_table_column(t, H_FY_RR), n);
+  if (!rc) rc = ctba_figure_line(f, 0, "front axle (fl + fr)", tt, ctba_table_column(t, H_FY_F), n);
   if (!rc) rc = add_lines(f, t, 1, "tyre normal loads", "N [N]", c_n, corners, 4);
   if (!rc) rc = write_fig(f, dir, b2, err, errlen);
   else set_err(err, errlen, rc, "cannot build the figure");
@@ -615,7 +626,17 @@ static void json_files(ctba_json *j, const char *base, int tyres) {
 int ctba_step_write(const ctba_step_result *r, const char *dir, ctba_json *json, char *err, size_t errlen) {
   if (!r || !r->hist || !dir) return set_err(err, errlen, BG_EARG, "no step-steer result to write");
   int rc = write_tables(r->hist, dir, "step_steer", err, errlen);
-  if (!rc) rc = plot_hist(r->hist, dir, "step_steer", "step steer", err, errlen);
+  if (!rc) {
+    /* the conditions from the histories: the final steer and the initial speed */
+    const double *d = ctba_table_column(r->hist, H_DELTA), *u = ctba_table_column(r->hist, H_SPEED);
+    size_t n = ctba_table_nrows(r->hist);
+    char title[128];
+    if (n && d && u)
+      snprintf(title, sizeof title, "step steer %.3g deg, %.3g km/h", d[n - 1], u[0]);
+    else
+      snprintf(title, sizeof title, "step steer");
+    rc = plot_hist(r->hist, dir, "step_steer", title, err, errlen);
+  }
   if (rc || !json) return rc;
   ctba_json_key(json, "metrics");
   ctba_json_begin_object(json);

@@ -11,7 +11,8 @@
 ** rig runs them in displacement control: one probe solve scales the pad force so the travel
 ** (or roll angle) spans the nominal range.  Each test yields a ctba_table with one row per load
 ** step (abscissa, toe, camber to body and to ground, wheel-centre displacements, pad forces)
-** and its metrics, slopes fitted by least squares over the whole load range.  ctba_kc_write
+** and its metrics, slopes fitted by least squares over the whole load range (angle slopes that
+** are zero to round-off are reported as 0, see ZERO_SLOPE).  ctba_kc_write
 ** checks an optional measured-data CSV completely before it writes anything, then writes the
 ** curves, the Figure-8 style plots (with measured markers), a JSON summary and a text table.
 ** Definitions of every metric and of the CSV format: docs/kc.md.
@@ -181,6 +182,31 @@ static double lsq_slope(const double *x, const double *y, size_t n) {
   return sxx > 0 ? sxy / sxx : NAN;
 }
 
+/* Round-off floor of the angle slopes.  A curve that is zero by symmetry (the toe in parallel
+** bump: both beam ends move alike) still comes out of the equilibrium solves with a residue of
+** order 1e-15 deg, and its fitted slope (5e-14 deg/m) would be printed as if it meant
+** something.  The natural scale of an angle slope in one test is the largest toe or camber on
+** its curves over the span of the fit's abscissa; a slope below ZERO_SLOPE times that scale is
+** far below the solver's tolerance (1e-9) and is reported as exactly 0. */
+#define ZERO_SLOPE 1e-9
+
+/* Largest |toe| or |camber| (to body or ground) of the curves over the span of x[] (the fit's
+** abscissa, n points); 0 when there is no spread. */
+static double angle_slope_scale(const double *const *c, const double *x, size_t n) {
+  double amax = 0, lo = HUGE_VAL, hi = -HUGE_VAL;
+  for (size_t i = 0; i < n; i++) {
+    if (isfinite(x[i])) lo = fmin(lo, x[i]), hi = fmax(hi, x[i]);
+    for (int k = COL_TOE_L; k <= COL_CAMG_R; k++)
+      if (isfinite(c[k][i])) amax = fmax(amax, fabs(c[k][i]));
+  }
+  return hi > lo ? amax / (hi - lo) : 0;
+}
+
+/* v, or 0 when it is zero to round-off at the given scale (also turns -0 into 0). */
+static double snap_zero(double v, double scale) {
+  return isfinite(v) && fabs(v) <= ZERO_SLOPE * scale ? 0.0 : v;
+}
+
 /* Linear interpolation of the curve (x[], y[]) at xq; NaN outside it.  x may run either way. */
 static double interp(const double *x, const double *y, size_t n, double xq) {
   for (size_t i = 0; i + 1 < n; i++) {
@@ -333,7 +359,7 @@ static int kc_metrics_compute(ctba_kc_result *res, char *err, size_t errlen) {
     snprintf(err, errlen, "out of memory");
     return BG_ENOMEM;
   }
-  double *v = u + n, *w = v + n, *z = w + n;
+  double *v = u + n, *w = v + n, *z = w + n, sc;
   switch (res->test) {
     case CTBA_KC_BUMP:
       for (size_t i = 0; i < n; i++) {
@@ -343,16 +369,18 @@ static int kc_metrics_compute(ctba_kc_result *res, char *err, size_t errlen) {
         z[i] = 0.5 * (c[COL_CAM_L][i] + c[COL_CAM_R][i]);
       }
       set_metric(res, "wheel_rate_N_per_mm", lsq_slope(c[COL_X], v, n));
-      set_metric(res, "bump_steer_deg_per_m", lsq_slope(u, w, n));
-      set_metric(res, "bump_camber_deg_per_m", lsq_slope(u, z, n));
+      sc = angle_slope_scale(c, u, n);
+      set_metric(res, "bump_steer_deg_per_m", snap_zero(lsq_slope(u, w, n), sc));
+      set_metric(res, "bump_camber_deg_per_m", snap_zero(lsq_slope(u, z, n), sc));
       break;
     case CTBA_KC_ROLL: {
       const double *phi = c[COL_X];
+      sc = angle_slope_scale(c, phi, n);
       set_metric(res, "roll_stiffness_Nm_per_deg", lsq_slope(phi, c[COL_MROLL], n));
-      set_metric(res, "roll_steer_deg_per_deg", 0.5 * (lsq_slope(phi, c[COL_TOE_R], n) -
-                                                       lsq_slope(phi, c[COL_TOE_L], n)));
-      set_metric(res, "roll_camber_deg_per_deg", 0.5 * (lsq_slope(phi, c[COL_CAMG_R], n) -
-                                                         lsq_slope(phi, c[COL_CAMG_L], n)));
+      set_metric(res, "roll_steer_deg_per_deg", snap_zero(0.5 * (lsq_slope(phi, c[COL_TOE_R], n) -
+                                                                 lsq_slope(phi, c[COL_TOE_L], n)), sc));
+      set_metric(res, "roll_camber_deg_per_deg", snap_zero(0.5 * (lsq_slope(phi, c[COL_CAMG_R], n) -
+                                                                  lsq_slope(phi, c[COL_CAMG_L], n)), sc));
       break;
     }
     case CTBA_KC_LATERAL:
@@ -361,20 +389,22 @@ static int kc_metrics_compute(ctba_kc_result *res, char *err, size_t errlen) {
         v[i] = 1e3 * c[COL_X][i];                             /* total force [N] */
         w[i] = 0.5 * (c[COL_WCY_L][i] + c[COL_WCY_R][i]);     /* lateral travel [mm] */
       }
+      sc = angle_slope_scale(c, u, n);
       set_metric(res, "lateral_stiffness_N_per_mm", lsq_slope(w, v, n));
-      set_metric(res, "compliance_steer_deg_per_kN", 0.5 * (lsq_slope(u, c[COL_TOE_R], n) -
-                                                            lsq_slope(u, c[COL_TOE_L], n)));
-      set_metric(res, "camber_compliance_deg_per_kN", 0.5 * (lsq_slope(u, c[COL_CAM_R], n) -
-                                                             lsq_slope(u, c[COL_CAM_L], n)));
+      set_metric(res, "compliance_steer_deg_per_kN", snap_zero(0.5 * (lsq_slope(u, c[COL_TOE_R], n) -
+                                                                      lsq_slope(u, c[COL_TOE_L], n)), sc));
+      set_metric(res, "camber_compliance_deg_per_kN", snap_zero(0.5 * (lsq_slope(u, c[COL_CAM_R], n) -
+                                                                       lsq_slope(u, c[COL_CAM_L], n)), sc));
       break;
     case CTBA_KC_BRAKE_LEFT:
     case CTBA_KC_BRAKE_RIGHT: {
       int left = res->test == CTBA_KC_BRAKE_LEFT;
       for (size_t i = 0; i < n; i++) u[i] = -c[COL_X][i];      /* braking force [kN] */
+      sc = angle_slope_scale(c, u, n);
       set_metric(res, "longitudinal_stiffness_N_per_mm",
                  lsq_slope(c[left ? COL_WCX_L : COL_WCX_R], c[left ? COL_FX_L : COL_FX_R], n));
-      set_metric(res, "compliance_steer_deg_per_kN.left", lsq_slope(u, c[COL_TOE_L], n));
-      set_metric(res, "compliance_steer_deg_per_kN.right", lsq_slope(u, c[COL_TOE_R], n));
+      set_metric(res, "compliance_steer_deg_per_kN.left", snap_zero(lsq_slope(u, c[COL_TOE_L], n), sc));
+      set_metric(res, "compliance_steer_deg_per_kN.right", snap_zero(lsq_slope(u, c[COL_TOE_R], n), sc));
       break;
     }
     default: break;
@@ -840,37 +870,67 @@ static void print_table(FILE *out, const ctba_kc_result *res, int nres, const ch
             cmp[i].rms_deg);
 }
 
-/* Figure 8 style: toe and camber (to the body) vs the load, left and right, measured markers. */
+/* Figure 8 style: toe and camber (to the body) vs the load, left and right, measured markers;
+** the roll test adds the camber to ground (its checked metric) in a third panel.  The brake
+** tests are plotted against the braking force B = -F_x (positive, kN), the abscissa of their
+** metrics.  Each legend entry carries the curve's fitted slope, in the unit of the metrics:
+** per m of travel, per deg of roll, per kN of force on the wheel (half the total in the lateral
+** test), per kN of braking force. */
 static int write_figure(const ctba_kc_result *r, const meas_set *ms, const char *dir, char *err,
                         size_t errlen) {
   const kc_spec *s = &kc_specs[r->test];
-  char title[128], path[4096];
+  char title[128], path[4096], xlabel[128];
+  int brake = r->test == CTBA_KC_BRAKE_LEFT || r->test == CTBA_KC_BRAKE_RIGHT;
+  int npanel = r->test == CTBA_KC_ROLL ? 3 : 2;
   snprintf(title, sizeof title, "K&C %s test: toe and camber of the rear wheels", s->name);
-  ctba_figure *f = ctba_figure_new(1, 2, title);
+  ctba_figure *f = ctba_figure_new(1, npanel, title);
   if (!f) {
     snprintf(err, errlen, "out of memory");
     return BG_ENOMEM;
   }
-  int rc = ctba_figure_set_size(f, 1000, 440);
-  const double *x = ctba_table_column(r->curves, COL_X);
+  int rc = ctba_figure_set_size(f, npanel == 3 ? 1400 : 1000, 440);
+  const double *x0 = ctba_table_column(r->curves, COL_X);
   size_t n = ctba_table_nrows(r->curves);
+  /* plotted abscissa (B for the brake tests) and the fit's abscissa in the metric's unit */
+  double *x = bg_malloc(2 * (n ? n : 1) * sizeof *x), *u = x ? x + (n ? n : 1) : NULL;
   double *mx = NULL, *my = NULL;
-  if (ms && ms->n) {
+  if (!x) rc = BG_ENOMEM;
+  for (size_t i = 0; x && i < n; i++) {
+    x[i] = brake ? -x0[i] : x0[i];
+    u[i] = r->test == CTBA_KC_BUMP ? 1e-3 * x[i] : r->test == CTBA_KC_LATERAL ? 0.5 * x[i] : x[i];
+  }
+  const char *slope_unit = r->test == CTBA_KC_BUMP      ? "deg/m"
+                           : r->test == CTBA_KC_ROLL    ? "deg/deg"
+                           : r->test == CTBA_KC_LATERAL ? "deg/kN per wheel"
+                                                        : "deg/kN";
+  if (brake)
+    snprintf(xlabel, sizeof xlabel, "braking force B = -F_x, %s patch [kN]", r->test == CTBA_KC_BRAKE_LEFT ? "left" : "right");
+  else
+    snprintf(xlabel, sizeof xlabel, "%s", s->xlabel);
+  if (ms && ms->n && !rc) {
     mx = bg_malloc(2 * ms->n * sizeof *mx);
     if (!mx) rc = BG_ENOMEM;
     my = mx ? mx + ms->n : NULL;
   }
-  for (int p = 0; !rc && p < 2; p++) {
-    rc = ctba_figure_panel(f, p, p ? "camber (top-out +, to body)" : "toe (toe-in +)", s->xlabel,
-                           p ? "camber [deg]" : "toe [deg]");
+  const double *cc[NCOL];
+  for (int k = 0; k < NCOL; k++) cc[k] = ctba_table_column(r->curves, (size_t)k);
+  double sc = x ? angle_slope_scale(cc, u, n) : 0;
+  static const char *const ptitle[3] = {"toe (toe-in +)", "camber (top-out +, to body)", "camber to ground (top-out +)"};
+  static const int pcol[3][2] = {{COL_TOE_L, COL_TOE_R}, {COL_CAM_L, COL_CAM_R}, {COL_CAMG_L, COL_CAMG_R}};
+  for (int p = 0; !rc && p < npanel; p++) {
+    rc = ctba_figure_panel(f, p, ptitle[p], xlabel, p ? "camber [deg]" : "toe [deg]");
     for (int side = 0; !rc && side < 2; side++) {
-      int c = 2 * p + side;
-      rc = ctba_figure_line(f, p, side ? "right" : "left", x,
-                            ctba_table_column(r->curves, (size_t)meas_sim_col[c]), n);
-      if (!rc && mx) {
+      const double *y = cc[pcol[p][side]];
+      char label[96];
+      snprintf(label, sizeof label, "%s (%.3g %s)", side ? "right" : "left", snap_zero(lsq_slope(u, y, n), sc) + 0.0,
+               slope_unit);
+      rc = ctba_figure_line(f, p, label, x, y, n);
+      if (!rc && mx && p < 2) {
+        int c = 2 * p + side;
         size_t k = 0;
         for (size_t j = 0; j < ms->n; j++)
-          if (isfinite(ms->v[5 * j + 1 + c])) mx[k] = ms->v[5 * j], my[k++] = ms->v[5 * j + 1 + c];
+          if (isfinite(ms->v[5 * j + 1 + c]))
+            mx[k] = brake ? -ms->v[5 * j] : ms->v[5 * j], my[k++] = ms->v[5 * j + 1 + c];
         if (k) rc = ctba_figure_markers(f, p, side ? "right (measured)" : "left (measured)", mx, my, k);
       }
     }
@@ -881,6 +941,7 @@ static int write_figure(const ctba_kc_result *r, const meas_set *ms, const char 
     rc = ctba_figure_write(f, path, err, errlen);
   }
   bg_free(mx);
+  bg_free(x);
   ctba_figure_free(&f);
   return rc;
 }

@@ -13,7 +13,9 @@
 ** of the table (springs, placed with the masses they connect) are used only when a mode has
 ** almost no kinetic energy.  Each conjugate pair is listed once (positive imaginary part);
 ** real eigenvalues are "... (overdamped)", and |lambda| below a small threshold is a static
-** mode: a free speed (rigid longitudinal motion) or a redundant displacement.
+** mode: a free speed (rigid longitudinal motion) or a redundant displacement.  Wheel-hop and
+** arm modes get ", in phase" or ", anti-phase" from the relative phase of the left and right
+** momenta (HOP_PAIRS), which is what separates modes of the same energy split.
 **
 ** Units: re, im in 1/s; freq_hz = |lambda|/(2 pi) (undamped natural frequency) for a pair, 0
 ** for a real eigenvalue; damping ratio = -re/|lambda|.  The array returned by ctba_modes_run
@@ -92,13 +94,23 @@ static const struct {
     {"rear.x_*", MOT_BEAM},
 };
 
-/* Which corners' wheel-hop states to compare for in-phase / anti-phase (left, right). */
+/* Which left / right momenta to compare for in-phase / anti-phase.  "In phase" is the
+** mirror-symmetric motion (both wheels up, both cambers top-out, both toe-in), "anti-phase"
+** the antisymmetric one.  mirror is the sign the right-hand state takes in a mirror-symmetric
+** motion: +1 for the vertical wheel-centre momenta, -1 for the arm rotations about body x
+** (camber) and about the toe axis, whose body-frame senses are opposite for a mirrored motion.
+** The arm rows are what tell the two arm camber modes apart: both hold about three times as
+** much camber (p_rear.wx_*) as toe (p_rear.wy_*) kinetic energy, so the energy split alone
+** names them alike; one is the symmetric, the other the antisymmetric arm motion. */
 static const struct {
   motion mot;
   const char *left, *right;
+  int mirror;
 } HOP_PAIRS[] = {
-    {MOT_HOP_F, "front.us_l", "front.us_r"},
-    {MOT_HOP_R, "rear.us_l", "rear.us_r"},
+    {MOT_HOP_F, "front.us_l", "front.us_r", 1},
+    {MOT_HOP_R, "rear.us_l", "rear.us_r", 1},
+    {MOT_CAMBER, "rear.wx_l", "rear.wx_r", -1},
+    {MOT_TOE, "rear.wy_l", "rear.wy_r", -1},
 };
 
 #define STATIC_ABS 1e-6      /* |lambda| [1/s] below this is a static mode */
@@ -172,7 +184,7 @@ static void name_mode(const bg_model *m, const double *vr, const double *w, cons
     int il = bg_model_state_index(m, nl);
     int ir = bg_model_state_index(m, nr);
     if (il < 0 || ir < 0) break;
-    int s = phase_sign(vr, n, col, paired, il, ir);
+    int s = HOP_PAIRS[h].mirror * phase_sign(vr, n, col, paired, il, ir);
     if (s) {
       size_t len = strlen(buf);
       snprintf(buf + len, sizeof buf - len, s > 0 ? ", in phase" : ", anti-phase");
@@ -271,14 +283,24 @@ done:
 
 /* ---- the `ctba modes` command -------------------------------------------------------------- */
 
+/* The static modes (zero eigenvalues: redundant displacements and the free speed) are one
+** summary row; re, im and f_n with 4 significant digits, zeta with 3 decimals (it lies in 0 .. 1). */
 static void print_table(FILE *f, double speed_kph, const ctba_mode *md, int nm) {
+  int nstatic = 0;
+  for (int k = 0; k < nm; k++) nstatic += !strncmp(md[k].name, "static:", 7);
   fprintf(f, "modes of the vehicle in straight running at %g km/h (each conjugate pair once)\n", speed_kph);
   fprintf(f, "  %-46s %12s %12s %10s %8s\n", "mode", "re [1/s]", "im [1/s]", "f_n [Hz]", "zeta");
+  if (nstatic) {
+    char l[96];
+    snprintf(l, sizeof l, "%d zero eigenvalues: redundant displacements and the free speed", nstatic);
+    fprintf(f, "  %s\n", l);
+  }
   for (int k = 0; k < nm; k++) {
+    if (!strncmp(md[k].name, "static:", 7)) continue;
     if (md[k].im > 0 && isfinite(md[k].zeta))
-      fprintf(f, "  %-46s %12.4f %12.4f %10.3f %8.3f\n", md[k].name, md[k].re, md[k].im, md[k].freq_hz, md[k].zeta);
+      fprintf(f, "  %-46s %#12.4g %#12.4g %#10.4g %8.3f\n", md[k].name, md[k].re, md[k].im, md[k].freq_hz, md[k].zeta);
     else
-      fprintf(f, "  %-46s %12.4f %12s %10s %8s\n", md[k].name, md[k].re, "-", "-", "-");
+      fprintf(f, "  %-46s %#12.4g %12s %10s %8s\n", md[k].name, md[k].re, "-", "-", "-");
   }
 }
 

@@ -10,6 +10,8 @@
 ** MAT writer and the plots want); rows grow by doubling.  A figure is a plain description
 ** (panels of copied series) rendered on demand into a fresh PLplot stream created with
 ** plmkstrm and ended with plend1, so any number of figures can be written in one process.
+** Text sizes are set in pixels of the page whatever its size; an axis that is zero to round-off
+** is drawn over a fixed -1 .. 1, and "^2" in a label becomes a superscript.
 */
 #ifndef _POSIX_C_SOURCE
 #define _POSIX_C_SOURCE 200809L
@@ -920,16 +922,34 @@ static size_t utf8_chars(const char *s) {
   return n;
 }
 
-/* A copy of s with '#' doubled (PLplot's text escape), or NULL. */
+/* Length of a unit exponent at s ("2", "-1"): digits after an optional minus; 0 if none. */
+static size_t exponent_len(const char *s) {
+  size_t k = (*s == '-') ? 1 : 0, d = k;
+  while (s[d] >= '0' && s[d] <= '9') d++;
+  return d > k ? d : 0;
+}
+
+/* A copy of s for PLplot, or NULL: '#' doubled (PLplot's text escape), and a unit exponent
+** written "^2" or "^-1" ("m/s^2", "kg m^2") raised as a superscript (#u2#d). */
 static char *pl_text(const char *s) {
-  size_t n = 0;
+  size_t n = 0, e;
   const char *p;
   char *d, *q;
   if (!s) return NULL;
-  for (p = s; *p; p++) n += (*p == '#') ? 2 : 1;
+  for (p = s; *p; p++) n += (*p == '#') ? 2 : (*p == '^' && exponent_len(p + 1)) ? 4 : 1;
   d = bg_malloc(n + 1);
   if (!d) return NULL;
   for (p = s, q = d; *p; p++) {
+    if (*p == '^' && (e = exponent_len(p + 1)) > 0) {
+      *q++ = '#';
+      *q++ = 'u';
+      memcpy(q, p + 1, e);
+      q += e;
+      p += e;
+      *q++ = '#';
+      *q++ = 'd';
+      continue;
+    }
     *q++ = *p;
     if (*p == '#') *q++ = '#';
   }
@@ -1061,8 +1081,6 @@ int ctba_figure_markers(ctba_figure *f, int panel_index, const char *label, cons
   return add_series(f, panel_index, 1, label, x, y, n);
 }
 
-/* Data range of a panel over finite points, widened by a margin; a flat or empty range gets
-** a band around its value. */
 /* A "nice" tick spacing (1, 2 or 5 times a power of ten) giving about five intervals. */
 static double nice_tick(double span) {
   if (!(span > 0) || !isfinite(span)) return 1.0;
@@ -1076,6 +1094,16 @@ static int tick_decimals(double tick) {
   return d < 0 ? 0 : d > 8 ? 8 : d;
 }
 
+/* Below this magnitude every value of an axis counts as zero (round-off of a quantity that is
+** zero by symmetry, such as the toe in parallel bump: 1e-15 deg). */
+#define ZERO_AXIS 1e-9      /* in the plotted unit (deg, mm, kN, ...) */
+/* A span below this fraction of the values' magnitude is flat (65 km/h held to 1e-13). */
+#define FLAT_AXIS 1e-9
+
+/* Data range of a panel over finite points, widened by a margin.  An axis whose values are all
+** zero to round-off gets the fixed range -1 .. 1, so a zero curve is a flat line at 0 with
+** short tick labels instead of an auto-ranged plot of the noise; a flat nonzero axis gets a
+** band of 10 % around its value; an empty one 0 .. 1. */
 static void panel_range(const panel *p, double r[4]) {
   double lo[2] = {HUGE_VAL, HUGE_VAL}, hi[2] = {-HUGE_VAL, -HUGE_VAL};
   static const double margin[2] = {0.02, 0.06};
@@ -1093,12 +1121,15 @@ static void panel_range(const panel *p, double r[4]) {
       }
     }
   for (a = 0; a < 2; a++) {
-    double span;
+    double span, big = fmax(fabs(lo[a]), fabs(hi[a]));
     if (lo[a] > hi[a]) {
       lo[a] = 0.0;
       hi[a] = 1.0;
-    } else if (hi[a] - lo[a] <= 1e-12 * fmax(fabs(lo[a]), fabs(hi[a]))) {
-      double band = fabs(lo[a]) > 0 ? 0.1 * fabs(lo[a]) : 1.0;
+    } else if (big < ZERO_AXIS) {
+      lo[a] = -1.0;
+      hi[a] = 1.0;
+    } else if (hi[a] - lo[a] <= FLAT_AXIS * big) {
+      double band = 0.1 * big;
       lo[a] -= band;
       hi[a] += band;
     } else {
@@ -1204,7 +1235,8 @@ static void draw_series(const series *s) {
   plwidth(1.0);
 }
 
-static void draw_legend(const panel *p, PLINT position) {
+/* text_scale: the panel's character scale, which the legend entries use too. */
+static void draw_legend(const panel *p, PLINT position, double text_scale) {
   PLINT opt[64], tcol[64], bcol[64], bpat[64], lcol[64], lsty[64], scol[64], snum[64];
   PLFLT bscale[64], bwidth[64], lwidth[64], sscale[64];
   const char *text[64], *sym[64];
@@ -1233,7 +1265,7 @@ static void draw_legend(const panel *p, PLINT position) {
   if (n == 0) return;
   pllegend(&lw, &lh, PL_LEGEND_BACKGROUND | PL_LEGEND_BOUNDING_BOX,
            PL_POSITION_INSIDE | position, 0.02, 0.03, 0.08, COL_BG, COL_GRID, 1,
-           n, 1, n, opt, 0.8, 0.8, 1.9, 0.0, tcol, text, bcol, bpat, bscale, bwidth, lcol, lsty,
+           n, 1, n, opt, 0.5, text_scale, 1.8, 0.0, tcol, text, bcol, bpat, bscale, bwidth, lcol, lsty,
            lwidth, scol, sscale, snum, sym);
 }
 
@@ -1246,15 +1278,21 @@ static void draw_figure(const ctba_figure *f) {
   double top = f->title ? 1.0 - 34.0 / f->height : 1.0;
   double cw = 1.0 / f->ncols, ch = top / f->nrows;
   int row, col;
-  int most = f->nrows > f->ncols ? f->nrows : f->ncols;
-  double text = most == 1 ? 0.95 : most == 2 ? 0.78 : 0.66;
+  /* PLplot's default character height grows with the page (the mean of its width and height);
+  ** scaling by 750 px / that mean keeps text the same size in pixels as on the default
+  ** 900 x 600 page, so figures of different sizes share one title size.  Panel text shrinks
+  ** with the panel: eff is the grid the panels would make on a 900 x 600 page (0.95 of the
+  ** default for one panel, 0.78 for two across, 0.66 from three, linear in between). */
+  double page = 750.0 / (0.5 * (f->width + f->height));
+  double eff = fmax(f->ncols * 900.0 / f->width, f->nrows * 600.0 / f->height);
+  double text = (eff <= 1 ? 0.95 : eff <= 2 ? 0.95 - 0.17 * (eff - 1) : eff <= 3 ? 0.78 - 0.12 * (eff - 2) : 0.66) * page;
   pladv(0);
   plschr(0.0, text);
   if (f->title) {
     plvpor(0.0, 1.0, 0.0, 1.0);
     plwind(0.0, 1.0, 0.0, 1.0);
     plcol0(COL_FG);
-    plschr(0.0, 1.25);
+    plschr(0.0, 1.25 * page);
     plmtex("t", -1.6, 0.5, 0.5, f->title);
     plschr(0.0, text);
   }
@@ -1305,7 +1343,7 @@ static void draw_figure(const ctba_figure *f) {
         double disp = 2.2 + 0.75 * chars;
         plmtex("l", disp < 3.2 ? 3.2 : disp, 0.5, 0.5, p->ylabel);
       }
-      if (nlegend) draw_legend(p, position);
+      if (nlegend) draw_legend(p, position, text);
     }
 }
 

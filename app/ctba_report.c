@@ -10,7 +10,10 @@
 ** matched by "test.metric" patterns so the K&C module may name its metrics freely) with a flag
 ** when a value lies outside, and the linear single-track model computed here from the parameter
 ** set (wheelbase a + b + L_T, since b is CG to the trailing-arm bushing): K_us, r/delta, a_y,
-** omega_n, zeta, and its ISO 7401 times from a small RK4 run of the same steering ramp.
+** omega_n, zeta, and its ISO 7401 times from a small RK4 run of the same steering ramp.  The
+** page opens with a provenance line (command line, given parameters, date) and marks with a
+** footnote the values that need one: a negative longitudinal stiffness, a yaw-rate peak time
+** when the overshoot is below 1 % (the JSON keeps every number as computed).
 */
 #include "ctba.h"
 #include "ctba_out.h"
@@ -22,8 +25,11 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <time.h>
 
 #define PI 3.14159265358979323846
+#define EMPTY_CELL "\xe2\x80\x93"   /* en dash: no value, no typical range */
+#define PEAK_OVERSHOOT_MIN 1.0       /* % overshoot below which the peak time is ill-defined */
 
 /* Typical twist-beam K&C values (vehicle-data.md): "test.metric" pattern, unit the range is in,
 ** lower and upper bound, note. */
@@ -37,7 +43,9 @@ static const struct {
     {"bump.*bump_steer*", "deg/m", -2.0, 2.0, "parallel bump, about 0"},
     {"lateral.*camber*", "deg/kN", 0.1, 0.3, "lateral-force camber compliance"},
     {"lateral.*steer*", "deg/kN", -0.15, -0.05, "oversteer; 0 to +0.03 with toe-correcting bushings"},
-    {"brake_*.*steer*", "deg/kN", -0.08, -0.02, "toe-out under braking"},
+    /* the range is for the braked wheel; the other wheel's (cross) steer has none */
+    {"brake_left.*steer*.left", "deg/kN", -0.08, -0.02, "toe-out under braking"},
+    {"brake_right.*steer*.right", "deg/kN", -0.08, -0.02, "toe-out under braking"},
 };
 #define NRANGES (sizeof KC_RANGES / sizeof KC_RANGES[0])
 
@@ -304,30 +312,117 @@ static int write_json(const ctba_ctx *ctx, const report_data *d, const char *dir
 }
 
 static void fmt(char *buf, size_t n, double v) {
-  if (isnan(v)) snprintf(buf, n, "-");
+  if (isnan(v)) snprintf(buf, n, EMPTY_CELL);
   else snprintf(buf, n, "%.4g", v);
+}
+
+/* The command line of this process (/proc/self/cmdline, arguments joined by spaces, the
+** program by its base name), or "ctba report" where the system does not provide it. */
+static void command_line(char *buf, size_t n) {
+  snprintf(buf, n, "ctba report");
+  FILE *f = fopen("/proc/self/cmdline", "rb");
+  if (!f) return;
+  char raw[2048];
+  size_t len = fread(raw, 1, sizeof raw - 1, f), pos = 0;
+  fclose(f);
+  if (!len) return;
+  raw[len] = 0;
+  buf[0] = 0;
+  for (size_t i = 0; i < len && pos + 1 < n; i += strlen(raw + i) + 1) {
+    const char *a = raw + i;
+    if (i == 0 && strrchr(a, '/')) a = strrchr(a, '/') + 1;
+    int need_quote = !*a || strpbrk(a, " \t'\"") != NULL;
+    int w = snprintf(buf + pos, n - pos, need_quote ? "%s'%s'" : "%s%s", pos ? " " : "", a);
+    if (w < 0) break;
+    pos += (size_t)w;
+  }
+  if (pos >= n) pos = n - 1;
+  buf[pos] = 0;
+}
+
+/* The run's provenance: command, where the parameters came from, date (UTC; SOURCE_DATE_EPOCH
+** when set, for reproducible reports). */
+static void provenance(const ctba_ctx *ctx, char *buf, size_t n) {
+  char cmd[1024], when[64] = "unknown date", given[1024] = "";
+  command_line(cmd, sizeof cmd);
+  time_t now = time(NULL);
+  const char *sde = getenv("SOURCE_DATE_EPOCH");
+  if (sde && *sde) {
+    char *end;
+    long long v = strtoll(sde, &end, 10);
+    if (!*end && v >= 0) now = (time_t)v;
+  }
+  struct tm *tm = gmtime(&now);
+  if (tm) strftime(when, sizeof when, "%Y-%m-%d %H:%M UTC", tm);
+  int pos = 0, ngiven = 0;
+  ctba_param_item it;
+  size_t gl = 0;
+  while (ctba_params_next(ctx->params, &pos, &it)) {
+    if (!it.set || !it.is_explicit) continue;
+    int w = snprintf(given + gl, sizeof given - gl, "%s%s = %.6g %s", ngiven ? ", " : "", it.name, it.value, it.unit);
+    ngiven++;
+    if (w < 0 || (size_t)w >= sizeof given - gl) {
+      snprintf(given + (sizeof given > 5 ? sizeof given - 5 : 0), 5, "...");
+      gl = sizeof given - 1;
+      break;
+    }
+    gl += (size_t)w;
+  }
+  if (!ngiven)
+    snprintf(buf, n, "Produced by \"%s\" on %s. Parameters: the built-in defaults (no --params file, no --set).",
+             cmd, when);
+  else
+    snprintf(buf, n, "Produced by \"%s\" on %s. Parameters: the built-in defaults with %d value%s given by --params "
+             "or --set (SI): %s.", cmd, when, ngiven, ngiven > 1 ? "s" : "", given);
+}
+
+/* Caption of the figure of a K&C test. */
+static const char *kc_caption(ctba_kc_test t) {
+  switch (t) {
+    case CTBA_KC_BUMP: return "Bump test: rear toe and camber (to the body) vs wheel-centre travel, both wheels together";
+    case CTBA_KC_ROLL: return "Roll test: rear toe, camber to the body and camber to ground vs body roll angle";
+    case CTBA_KC_LATERAL: return "Lateral test: rear toe and camber vs total lateral force at the contact patches";
+    case CTBA_KC_BRAKE_LEFT: return "Brake test, left wheel: rear toe and camber vs braking force B = -F_x at the left patch";
+    case CTBA_KC_BRAKE_RIGHT: return "Brake test, right wheel: rear toe and camber vs braking force B = -F_x at the right patch";
+    default: return "K&C test";
+  }
 }
 
 static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir, char *err, size_t errlen) {
   ctba_report *r = ctba_report_new("CTBA vehicle report: K&C, step steer, modes");
   if (!r) return BG_ENOMEM;
-  char a[64], b[64], c[64], e[64], buf[512];
+  char a[64], b[64], c[64], e[64], buf[2048];
   ctba_report_paragraph(r, "K&C suite on the rig (body clamped, quasi-static), ISO 7401 step steer on the road, "
                            "and the natural modes in straight running, for the parameter set listed at the end. "
-                           "Sign conventions: toe-in, camber top-out and left turn positive (docs/model.md).");
+                           "Sign conventions: toe-in, camber top-out and left turn positive (the model description "
+                           "in the ctba documentation, docs/model.md in the source tree).");
+  provenance(ctx, buf, sizeof buf);
+  ctba_report_paragraph(r, buf);
   /* K&C */
   ctba_report_section(r, "Kinematics and compliance");
+  ctba_report_paragraph(r, "The results are slopes at the design position: the rig linearises the arm kinematics "
+                           "(swing = 0), so each curve is a straight line and each metric is its least-squares slope "
+                           "over the load range. Slopes that are zero to round-off (below 1e-9 of the test's largest "
+                           "toe or camber over the load range) are shown as 0. Metric definitions: the K&C "
+                           "description in the ctba documentation (docs/kc.md in the source tree).");
+  int long_note = 0;
   for (int t = 0; t < d->nkc; t++) {
     const ctba_kc_result *k = &d->kc[t];
     const char *hdr[] = {"metric", "value", "unit", "typical twist beam", "check"};
+    int brake = k->test == CTBA_KC_BRAKE_LEFT || k->test == CTBA_KC_BRAKE_RIGHT, noted = 0;
     snprintf(buf, sizeof buf, "%s test", ctba_kc_test_name(k->test));
     ctba_report_table_begin(r, buf, 5, hdr);
     for (int i = 0; i < k->nmetrics; i++) {
       const ctba_metric *mt = &k->metrics[i];
       int q = find_range(ctba_kc_test_key(k->test), mt->name);
       fmt(a, sizeof a, mt->value);
-      const char *flag = "";
-      b[0] = 0;
+      if (brake && !strcmp(mt->name, "longitudinal_stiffness_N_per_mm") && mt->value < 0) {
+        size_t len = strlen(a);
+        snprintf(a + len, sizeof a - len, " \xe2\x80\xa0");   /* dagger: see the note below */
+        noted = 1;
+      }
+      const char *flag = EMPTY_CELL;
+      snprintf(b, sizeof b, EMPTY_CELL);
       if (q >= 0) {
         snprintf(b, sizeof b, "%g to %g %s", KC_RANGES[q].lo, KC_RANGES[q].hi, KC_RANGES[q].unit);
         if (strcmp(mt->unit, KC_RANGES[q].unit)) flag = "unit differs";
@@ -337,13 +432,24 @@ static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir
       ctba_report_table_row(r, cells);
     }
     ctba_report_table_end(r);
+    if (noted && !long_note) {
+      ctba_report_paragraph(r, "\xe2\x80\xa0 Negative longitudinal stiffness: under a braking force the wheel "
+                               "centre moves forward, not back. The trailing arm turns about its bushing and the "
+                               "wheel centre follows the arm's arc, which at the design position runs forward; the "
+                               "model's bushings have no fore-aft compliance (as in the paper), so this arc motion "
+                               "is the wheel centre's only fore-aft motion. On a real axle the bushings' fore-aft "
+                               "compliance adds a rearward motion that this model does not have.");
+      long_note = 1;
+    }
     snprintf(buf, sizeof buf, "kc_%s.png", ctba_kc_test_key(k->test));
-    ctba_report_image(r, buf, ctba_kc_test_name(k->test));
-    snprintf(buf, sizeof buf, "kc_%s.csv", ctba_kc_test_key(k->test));
-    ctba_report_link(r, buf, NULL);
-    snprintf(buf, sizeof buf, "kc_%s.mat", ctba_kc_test_key(k->test));
-    ctba_report_link(r, buf, NULL);
+    ctba_report_image(r, buf, kc_caption(k->test));
+    for (int x = 0; x < 3; x++) {
+      static const char *const ext[] = {"csv", "mat", "svg"};
+      snprintf(buf, sizeof buf, "kc_%s.%s", ctba_kc_test_key(k->test), ext[x]);
+      ctba_report_link(r, buf, NULL);
+    }
   }
+  ctba_report_link(r, "kc.json", "kc.json (K&C metrics and fit ranges)");
   /* step steer */
   ctba_report_section(r, "Step steer (ISO 7401)");
   snprintf(buf, sizeof buf, "%g km/h, %g deg front road-wheel step, ramp %g s starting at %g s. Reference: the "
@@ -352,16 +458,36 @@ static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir
            d->so.speed_kph, d->so.steer_deg, d->so.ramp_s, d->so.t_step_s, d->ref.L);
   ctba_report_paragraph(r, buf);
   {
+    /* the peak response time means little when the response barely overshoots: marked, not
+    ** dropped (the JSON keeps the number) */
+    double os = ctba_step_metric(&d->step, "yaw_rate_overshoot_pct");
+    int flat = !(os >= PEAK_OVERSHOOT_MIN), flat_ref = !(d->ref.overshoot_pct >= PEAK_OVERSHOOT_MIN);
     const char *hdr[] = {"metric", "value", "unit", "single-track reference"};
     ctba_report_table_begin(r, "ISO 7401 metrics", 4, hdr);
     for (int i = 0; i < d->step.nmetrics; i++) {
       const ctba_metric *mt = &d->step.metrics[i];
+      int peak = !strcmp(mt->name, "yaw_rate_peak_time_s");
       fmt(a, sizeof a, mt->value);
       fmt(b, sizeof b, step_reference(&d->ref, mt));
+      if (peak && flat && isfinite(mt->value)) strncat(a, " *", sizeof a - strlen(a) - 1);
+      if (peak && flat_ref && isfinite(step_reference(&d->ref, mt))) strncat(b, " *", sizeof b - strlen(b) - 1);
       const char *cells[] = {mt->label[0] ? mt->label : mt->name, a, mt->unit, b};
       ctba_report_table_row(r, cells);
     }
     ctba_report_table_end(r);
+    if (flat || flat_ref) {
+      char which[128];
+      if (flat && flat_ref)
+        snprintf(which, sizeof which, "vehicle %.2g %%, single-track reference %.2g %%", os, d->ref.overshoot_pct);
+      else if (flat)
+        snprintf(which, sizeof which, "vehicle %.2g %%", os);
+      else
+        snprintf(which, sizeof which, "single-track reference %.2g %%", d->ref.overshoot_pct);
+      snprintf(buf, sizeof buf, "* The yaw-rate overshoot is below %g %% (%s): the response approaches its steady "
+               "value almost monotonically, the peak is flat and its time is ill-defined (a small change of the "
+               "run moves it a long way). The number is kept in report.json.", PEAK_OVERSHOOT_MIN, which);
+      ctba_report_paragraph(r, buf);
+    }
     const char *h2[] = {"single-track quantity", "value", "unit"};
     ctba_report_table_begin(r, "single-track model", 3, h2);
     const struct { const char *l; double v; const char *u; } rows[] = {
@@ -371,44 +497,59 @@ static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir
         {"steady yaw rate", d->ref.r_ss * 180 / PI, "deg/s"},
         {"steady lateral acceleration a_y", d->ref.ay_ss, "m/s^2"},
         {"natural frequency omega_n", d->ref.wn / (2 * PI), "Hz"},
-        {"damping ratio zeta", d->ref.zeta, ""},
+        {"damping ratio zeta", d->ref.zeta, EMPTY_CELL},
         {"yaw-rate response time", d->ref.resp_time, "s"},
         {"yaw-rate peak response time", d->ref.peak_time, "s"},
         {"yaw-rate overshoot", d->ref.overshoot_pct, "%"},
     };
     for (size_t i = 0; i < sizeof rows / sizeof rows[0]; i++) {
       fmt(a, sizeof a, rows[i].v);
+      if (i == 8 && flat_ref && isfinite(rows[i].v)) strncat(a, " *", sizeof a - strlen(a) - 1);
       const char *cells[] = {rows[i].l, a, rows[i].u};
       ctba_report_table_row(r, cells);
     }
     ctba_report_table_end(r);
   }
-  ctba_report_image(r, "step_steer.png", "step steer: time histories");
-  ctba_report_image(r, "step_steer_tyres.png", "step steer: tyre forces");
+  snprintf(buf, sizeof buf, "Step steer %g deg at %g km/h: steering input, yaw rate, lateral acceleration, forward "
+           "speed, sideslip, body roll, rear toe and rear camber vs time", d->so.steer_deg, d->so.speed_kph);
+  ctba_report_image(r, "step_steer.png", buf);
+  snprintf(buf, sizeof buf, "Step steer %g deg at %g km/h: tyre lateral forces (rear wheels, front axle) and tyre "
+           "normal loads of the four wheels vs time", d->so.steer_deg, d->so.speed_kph);
+  ctba_report_image(r, "step_steer_tyres.png", buf);
   ctba_report_link(r, "step_steer.csv", NULL);
   ctba_report_link(r, "step_steer.mat", NULL);
+  ctba_report_link(r, "step_steer.svg", NULL);
+  ctba_report_link(r, "step_steer_tyres.svg", NULL);
   /* modes */
   ctba_report_section(r, "Modes");
   snprintf(buf, sizeof buf, "Eigenvalues of the vehicle linearised in straight running at %g km/h; each conjugate "
-           "pair once. A mode is named by the motion that holds most of its kinetic energy; f_n = |lambda|/(2 pi), "
-           "zeta = -Re(lambda)/|lambda|. Static modes (|lambda| ~ 0) are the free forward speed and redundant "
-           "displacements.", d->so.speed_kph);
+           "pair once. A mode is named by the motion that holds most of its kinetic energy; \"in phase\" is the "
+           "left/right mirror-symmetric motion (both wheels up, both cambers top-out), \"anti-phase\" the "
+           "antisymmetric one. f_n = |lambda|/(2 pi), zeta = -Re(lambda)/|lambda|.", d->so.speed_kph);
   ctba_report_paragraph(r, buf);
   {
     const char *hdr[] = {"mode", "re [1/s]", "im [1/s]", "f_n [Hz]", "zeta"};
     ctba_report_table_begin(r, "modes", 5, hdr);
+    int nstatic = 0;
+    for (int k = 0; k < d->nmodes; k++) nstatic += !strncmp(d->modes[k].name, "static:", 7);
+    if (nstatic) {
+      snprintf(buf, sizeof buf, "%d zero eigenvalues: redundant displacements and the free speed", nstatic);
+      const char *cells[] = {buf, "0", EMPTY_CELL, EMPTY_CELL, EMPTY_CELL};
+      ctba_report_table_row(r, cells);
+    }
     for (int k = 0; k < d->nmodes; k++) {
       const ctba_mode *md = &d->modes[k];
-      snprintf(a, sizeof a, "%.4g", md->re);
-      snprintf(b, sizeof b, md->im > 0 ? "%.4g" : "-", md->im);
-      snprintf(c, sizeof c, md->im > 0 ? "%.3f" : "-", md->freq_hz);
-      snprintf(e, sizeof e, md->im > 0 ? "%.3f" : "-", md->zeta);
+      if (!strncmp(md->name, "static:", 7)) continue;
+      snprintf(a, sizeof a, "%#.4g", md->re);
+      snprintf(b, sizeof b, md->im > 0 ? "%#.4g" : EMPTY_CELL, md->im);
+      snprintf(c, sizeof c, md->im > 0 ? "%#.4g" : EMPTY_CELL, md->freq_hz);
+      snprintf(e, sizeof e, md->im > 0 ? "%.3f" : EMPTY_CELL, md->zeta);
       const char *cells[] = {md->name, a, b, c, e};
       ctba_report_table_row(r, cells);
     }
     ctba_report_table_end(r);
   }
-  ctba_report_link(r, "modes.csv", NULL);
+  ctba_report_link(r, "modes.csv", "modes.csv (every eigenvalue, zero ones included)");
   /* parameters */
   ctba_report_section(r, "Parameter set");
   {
@@ -418,14 +559,18 @@ static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir
     ctba_param_item it;
     while (ctba_params_next(ctx->params, &pos, &it)) {
       if (!it.set) continue;
-      snprintf(a, sizeof a, "%.6g", it.value);
-      const char *cells[] = {it.name, a, it.unit, it.meaning, it.derived ? "derived" : it.is_explicit ? "given" : "default"};
+      char v[96];
+      if (!strcmp(it.unit, "rad")) snprintf(v, sizeof v, "%.6g (%.4g deg)", it.value, it.value * 180 / PI);
+      else snprintf(v, sizeof v, "%.6g", it.value);
+      const char *cells[] = {it.name, v, it.unit[0] && strcmp(it.unit, "1") ? it.unit : EMPTY_CELL, it.meaning,
+                             it.derived ? "derived" : it.is_explicit ? "given" : "default"};
       ctba_report_table_row(r, cells);
     }
     ctba_report_table_end(r);
   }
   ctba_report_section(r, "Data files");
   ctba_report_link(r, "report.json", "report.json (all metrics)");
+  ctba_report_link(r, "kc.json", "kc.json (K&C metrics and fit ranges)");
   int rc = ctba_report_write(r, path_in(dir, "index.html"), err, errlen);
   ctba_report_free(&r);
   return rc;
@@ -434,7 +579,7 @@ static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir
 /* A dozen key numbers on stdout. */
 static void print_summary(const report_data *d, const char *dir) {
   printf("report written to %s/index.html (data: %s/report.json)\n", dir, dir);
-  printf("  %-44s %12s  %s\n", "key result", "value", "unit");
+  printf("  %-62s %12s  %s\n", "key result", "value", "unit");
   for (size_t q = 0; q < NRANGES; q++)
     for (int t = 0; t < d->nkc; t++)
       for (int i = 0; i < d->kc[t].nmetrics; i++) {
@@ -442,20 +587,21 @@ static void print_summary(const report_data *d, const char *dir) {
         if (find_range(ctba_kc_test_key(d->kc[t].test), mt->name) != (int)q) continue;
         char l[96];
         snprintf(l, sizeof l, "%s: %s", ctba_kc_test_name(d->kc[t].test), mt->label[0] ? mt->label : mt->name);
-        printf("  %-44.44s %12.4g  %s\n", l, mt->value, mt->unit);
+        printf("  %-62.62s %12.4g  %s\n", l, mt->value, mt->unit);
         t = d->nkc - 1;
         break;
       }
   for (int i = 0; i < d->step.nmetrics && i < 4; i++)
-    printf("  %-44.44s %12.4g  %s\n", d->step.metrics[i].label[0] ? d->step.metrics[i].label : d->step.metrics[i].name,
+    printf("  %-62.62s %12.4g  %s\n", d->step.metrics[i].label[0] ? d->step.metrics[i].label : d->step.metrics[i].name,
            d->step.metrics[i].value, d->step.metrics[i].unit);
+  /* the first mode of each kind, under the same full name as in the HTML and `ctba modes` */
   static const char *names[] = {"body bounce", "roll", "yaw/sideslip", "wheel hop front", "wheel hop rear"};
   for (size_t k = 0; k < sizeof names / sizeof names[0]; k++)
     for (int i = 0; i < d->nmodes; i++)
       if (d->modes[i].im > 0 && !strncmp(d->modes[i].name, names[k], strlen(names[k]))) {
-        char l[96];
-        snprintf(l, sizeof l, "mode: %s (zeta %.2f)", names[k], d->modes[i].zeta);
-        printf("  %-44.44s %12.4g  Hz\n", l, d->modes[i].freq_hz);
+        char l[128];
+        snprintf(l, sizeof l, "mode: %s (zeta %.2f)", d->modes[i].name, d->modes[i].zeta);
+        printf("  %-62s %#12.4g  Hz\n", l, d->modes[i].freq_hz);
         break;
       }
 }

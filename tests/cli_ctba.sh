@@ -42,6 +42,9 @@ check "static --json" '[ $? -eq 0 ] && jq_py "$T/static.json" "all(k in d[\"tire
 "$CTBA" modes --json >"$T/modes.json" 2>"$T/err"
 check "modes --json" '[ $? -eq 0 ] && jq_py "$T/modes.json" "len(d[\"modes\"]) > 5 and all(k in d[\"modes\"][0] for k in (\"name\",\"re\",\"im\",\"freq_hz\",\"damping_ratio\")) and d[\"speed_kph\"] == 65"'
 check "modes names bounce/roll/hop" 'jq_py "$T/modes.json" "all(any(m[\"name\"].startswith(p) for m in d[\"modes\"]) for p in (\"body bounce\",\"roll\",\"wheel hop front\",\"wheel hop rear\"))"'
+check "modes: the two arm camber modes are told apart" 'jq_py "$T/modes.json" "sum(m[\"name\"].startswith(\"arm camber rotation, in phase\") for m in d[\"modes\"]) == 1 and sum(m[\"name\"].startswith(\"arm camber rotation, anti-phase\") for m in d[\"modes\"]) == 1"'
+"$CTBA" modes >"$T/modes_text.txt" 2>"$T/err"
+check "modes text: zero eigenvalues in one row" '[ "$(grep -c "zero eigenvalues" "$T/modes_text.txt")" -eq 1 ] && ! grep -q "static:" "$T/modes_text.txt"'
 "$CTBA" modes --speed 100 >"$T/modes.txt" 2>"$T/err"
 check "modes --speed text" '[ $? -eq 0 ] && grep -q "100 km/h" "$T/modes.txt"'
 
@@ -64,6 +67,8 @@ check "report: exit 0" '[ $rc -eq 0 ]'
 check "report: index.html" '[ -s "$T/rep/index.html" ] && grep -q "<html" "$T/rep/index.html"'
 check "report: report.json" 'jq_py "$T/rep/report.json" "all(k in d for k in (\"kc\",\"step_steer\",\"modes\",\"params\")) and len(d[\"modes\"]) > 5"'
 check "report: summary on stdout" 'grep -q "index.html" "$T/rep.txt"'
+check "report: bump steer zero to round-off printed as 0" 'grep -q "bump steer (toe-in +)  *0  deg/m" "$T/rep.txt"'
+check "report: svg and kc.json linked" 'grep -q "href=\"kc_bump.svg\"" "$T/rep/index.html" && grep -q "href=\"kc.json\"" "$T/rep/index.html" && grep -q "href=\"step_steer.svg\"" "$T/rep/index.html"'
 check "report: no temporaries" '[ -z "$(ls -A "$T/rep" | grep "^\.")" ]'
 check "report: images referenced exist" 'for p in $(grep -o "src=\"[^\"]*\"" "$T/rep/index.html" | sed "s/src=\"//;s/\"//"); do [ -f "$T/rep/$p" ] || exit 1; done'
 "$CTBA" report --out "$T/rep_bad" --quiet --set k_nonsense=3 >"$T/out" 2>"$T/err"

@@ -160,6 +160,8 @@ static void test_bump_closed_form(void **state) {
   assert_rel(M(&r, "bump_camber_deg_per_m"), cf_bump_camber_deg_per_m(&g), 1e-6, "bump camber");
   /* parallel bump moves both beam ends alike: no toe at all (round-off only) */
   assert_true(fabs(M(&r, "bump_steer_deg_per_m")) < 1e-9);
+  /* ... and a slope that is zero to round-off is reported as exactly 0, not as 5e-14 */
+  assert_true(M(&r, "bump_steer_deg_per_m") == 0.0);
   /* the abscissa spans the nominal +-50 mm (probe scaling of a linear model) */
   const double *x = ctba_table_column(r.curves, 0);
   assert_int_equal(ctba_table_nrows(r.curves), 51);
