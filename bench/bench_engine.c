@@ -9,7 +9,9 @@
 **   (d) right-hand-side evaluation: the tape (bg_model_rhs) against the straight-line C of
 **       bg_model_emit_c compiled with `cc -O2 -shared -fPIC` and loaded with dlopen.
 ** Prints one table; the peer figures of shared/reference/bondgraph-cases.md are quoted for
-** comparison (BondGraphTools is not installed here).  Usage: bench_engine [--quick].
+** comparison (BondGraphTools is not installed here).
+** Usage: bench_engine [--quick] | bench_engine --rhs-only [EVALS]  (part (d) alone, for profilers:
+** `valgrind --tool=callgrind --toggle-collect=bg_model_rhs build/bench_engine --rhs-only 100000`)
 */
 #include <dlfcn.h>
 #include <math.h>
@@ -285,7 +287,27 @@ out:
 
 /* ---- main ---------------------------------------------------------------------------------- */
 
+/* Part (d) alone: the 17-mass chain's right-hand side, tape and emitted C. */
+static int rhs_only(long evals) {
+  char *chain17 = chain_text(17, NULL);
+  bg_model *m = build("chain17.bg", chain17);
+  emit_result er = bench_emitted(m, evals);
+  printf("%-58s %11.1f ns\n", "(d) rhs, tape (bg_model_rhs), 34 states", er.tape_ns);
+  if (er.ok) {
+    printf("%-58s %11.1f ns\n", "    rhs, emitted C -O2 (dlopen)", er.c_ns);
+    printf("%-58s %14.2f\n", "    tape / emitted C", er.tape_ns / er.c_ns);
+    printf("%-58s %14.1e\n", "    max relative difference tape vs C", er.max_rel_diff);
+  } else {
+    printf("    emitted C not measured: %s\n", er.why);
+  }
+  bg_model_free(&m);
+  free(chain17);
+  return 0;
+}
+
 int main(int argc, char **argv) {
+  if (argc > 1 && strcmp(argv[1], "--rhs-only") == 0)
+    return rhs_only(argc > 2 && atol(argv[2]) > 0 ? atol(argv[2]) : 500000L);
   int quick = argc > 1 && strcmp(argv[1], "--quick") == 0;
   int nb17 = 0;
   char *chain17 = chain_text(17, &nb17);

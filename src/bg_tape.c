@@ -7,7 +7,7 @@
 ** each operand, the array the index points into: the work array, out[], x[], p[], u[], the
 ** tape's constants, or t.  Leaves are therefore read in place (no gather, no copy) and roots
 ** are written straight into out[].  Evaluation is one switch per batch and a tight loop over
-** its entries, so the dispatch cost is paid per batch, not per instruction.
+** its entries, two at a time, so the dispatch cost is paid per batch, not per instruction.
 **
 ** Compiling: the reachable non-leaf nodes become entries; a product used once by a sum or
 ** difference is fused into it (MULADD, and MUL2ADD when both sides are such products), x^2
@@ -90,20 +90,6 @@ static const char *const tape_name[] = {
 #undef X
 };
 
-/* The opcodes that have a strided form, with the number of operands they read.  Only the cheap
-** ones: for the others the function call dominates and the gather form costs nothing extra. */
-#define STRIDED_OPS(X)                                                           \
-  X(ADD, 2) X(SUB, 2) X(MUL, 2) X(DIV, 2) X(MULADD, 3) X(MULSUB, 3) X(NMULADD, 3)    \
-  X(MUL2ADD, 4) X(MUL2SUB, 4) X(SQR, 1) X(NEG, 1) X(ABS, 1) X(MIN, 2) X(MAX, 2)
-
-#define MIN_RUN 3   /* shorter progressions stay in gather form */
-
-static const unsigned char tape_strided_nops[T__COUNT] = {
-#define X(name, nops) [T_##name] = nops,
-  STRIDED_OPS(X)
-#undef X
-};
-
 static const char *const tape_syn[] = {
 #define X(name, dop, syn, expr) syn,
   TAPE_OPS(X)
@@ -120,12 +106,8 @@ typedef struct {
 typedef struct {
   uint8_t op;
   uint8_t arr[5];           /* array of d, a, b, c, e */
-  uint8_t strided;          /* 1: entry i's indices are base[j] + i * step[j] */
-  uint8_t scalar;           /* strided: bit j - 1 set when operand j has step 0 (or is unused) */
   int32_t n;                /* entries */
-  int32_t base[5], step[5]; /* strided batches only */
 } batch;
-
 
 typedef struct {
   uint8_t arr;
@@ -215,73 +197,6 @@ typedef struct {
 /* A product that a sum may absorb: used once, not a root. */
 static int fusable(const bg_dag *d, const unsigned char *fl, const int *uses, bg_ex e) {
   return bg_dag_node(d, e)->op == BG_OP_MUL && uses[e] == 1 && !(fl[e] & F_ROOT);
-}
-
-static int32_t ent_ix(const entry *e, int j) {
-  return j == 0 ? e->d : j == 1 ? e->a : j == 2 ? e->b : j == 3 ? e->c : e->e;
-}
-
-/* Length of the longest prefix of e[0..n) whose five index lists are arithmetic progressions. */
-static int progression(const entry *e, int n) {
-  if (n < 2) return n;
-  int32_t st[5];
-  for (int j = 0; j < 5; j++) st[j] = ent_ix(&e[1], j) - ent_ix(&e[0], j);
-  int len = 2;
-  for (; len < n; len++) {
-    int j = 0;
-    while (j < 5 && ent_ix(&e[len], j) - ent_ix(&e[len - 1], j) == st[j]) j++;
-    if (j < 5) break;
-  }
-  return len;
-}
-
-/* Split every batch into strided runs (at least MIN_RUN entries in progression) and gather
-** batches for what is left between them.  Entry order is kept, so slot reuse stays valid. */
-static int split_strided(bg_tape *t) {
-  batch *nb = bg_malloc((size_t)(t->ninstr ? t->ninstr : 1) * sizeof *nb);
-  if (!nb) return -1;
-  int k = 0;
-  const entry *e = t->ent;
-  for (int b = 0; b < t->nbatch; b++) {
-    const batch *ob = &t->bat[b];
-    int nops = tape_strided_nops[ob->op], i = 0, g = 0; /* [g, i) pending in gather form */
-    while (i < ob->n) {
-      int len = nops ? progression(e + i, ob->n - i) : 0;
-      if (len < MIN_RUN) {
-        i++;
-        continue;
-      }
-      if (g < i) {
-        nb[k] = *ob;
-        nb[k++].n = i - g;
-      }
-      batch *s = &nb[k++];
-      *s = *ob;
-      s->strided = 1;
-      s->scalar = 0;
-      s->n = len;
-      for (int j = 0; j < 5; j++) {
-        s->base[j] = ent_ix(e + i, j);
-        s->step[j] = ent_ix(e + i + 1, j) - ent_ix(e + i, j);
-        if (j > nops) { /* unused: point at t, which is always readable */
-          s->arr[j] = A_TIME;
-          s->base[j] = s->step[j] = 0;
-        }
-        if (j > 0 && s->step[j] == 0) s->scalar |= (uint8_t)(1u << (j - 1));
-      }
-      i += len;
-      g = i;
-    }
-    if (g < i) {
-      nb[k] = *ob;
-      nb[k++].n = i - g;
-    }
-    e += ob->n;
-  }
-  bg_free(t->bat);
-  t->bat = nb;
-  t->nbatch = k;
-  return 0;
 }
 
 bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
@@ -454,15 +369,11 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
       b = &t->bat[t->nbatch++];
       b->op = (uint8_t)p->op;
       memcpy(b->arr, ar, sizeof ar);
-      b->strided = b->scalar = 0;
       b->n = 0;
-      memset(b->base, 0, sizeof b->base);
-      memset(b->step, 0, sizeof b->step);
     }
     b->n++;
   }
   t->nwork = nw;
-  if (split_strided(t) != 0) goto fail;
   for (int k = 0; k < nroots; k++) {
     const noderef *r = &ref[roots[k]];
     if (r->arr == A_OUT && r->index == k) continue;
@@ -493,64 +404,6 @@ fail:
 
 /* ---- evaluating ------------------------------------------------------------------------ */
 
-#if defined(__GNUC__)
-#define T_INLINE static inline __attribute__((always_inline))
-#else
-#define T_INLINE static inline
-#endif
-
-/* The strided loops, one per opcode: operand j of entry i is at P[i * s]; an operand with the
-** flag k set has step 0 (or is unused) and is read once, before the loop.  The flags are
-** constants at every call site, so each instantiation is a loop without branches. */
-#define TA (ka ? a0 : A[i * sa])
-#define TB (kb ? b0 : B[i * sb])
-#define TC (kc ? c0 : C[i * sc])
-#define TE (ke ? e0 : E[i * se])
-#define X(name, dop, syn, expr)                                                                 \
-  T_INLINE void sl_##name(int n, double *D, ptrdiff_t sd, const double *A, ptrdiff_t sa, int ka, \
-                          const double *B, ptrdiff_t sb, int kb, const double *C, ptrdiff_t sc,   \
-                          int kc, const double *E, ptrdiff_t se, int ke) {                        \
-    const double a0 = *A, b0 = *B, c0 = *C, e0 = *E;                                            \
-    (void)a0, (void)b0, (void)c0, (void)e0;                                                       \
-    for (int i = 0; i < n; i++) D[i * sd] = (expr);                                             \
-  }
-TAPE_OPS(X)
-#undef X
-#undef TA
-#undef TB
-#undef TC
-#undef TE
-
-#define SLC(fn, m)                                                                         \
-  case m:                                                                                  \
-    fn(n, D, sd, A, sa, (m)&1, B, sb, ((m) >> 1) & 1, C, sc, ((m) >> 2) & 1, E, se, (m) >> 3); \
-    break;
-#define SL_CASES1(fn) SLC(fn, 14) SLC(fn, 15)
-#define SL_CASES2(fn) SL_CASES1(fn) SLC(fn, 12) SLC(fn, 13)
-#define SL_CASES3(fn) SL_CASES2(fn) SLC(fn, 8) SLC(fn, 9) SLC(fn, 10) SLC(fn, 11)
-#define SL_CASES4(fn) \
-  SL_CASES3(fn) SLC(fn, 0) SLC(fn, 1) SLC(fn, 2) SLC(fn, 3) SLC(fn, 4) SLC(fn, 5) SLC(fn, 6) SLC(fn, 7)
-
-static void eval_strided(const batch *b, const double *const *src, double *const *dst) {
-  int n = b->n;
-  double *D = dst[b->arr[0]] + b->base[0];
-  const double *A = src[b->arr[1]] + b->base[1], *B = src[b->arr[2]] + b->base[2],
-               *C = src[b->arr[3]] + b->base[3], *E = src[b->arr[4]] + b->base[4];
-  ptrdiff_t sd = b->step[0], sa = b->step[1], sb = b->step[2], sc = b->step[3], se = b->step[4];
-  switch (b->op) {
-#define X(name, nops)          \
-  case T_##name:               \
-    switch (b->scalar) {       \
-      SL_CASES##nops(sl_##name) \
-    default: break;            \
-    }                          \
-    break;
-    STRIDED_OPS(X)
-#undef X
-  default: break;
-  }
-}
-
 int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
                  double *work, double *out) {
   const double *src[A__COUNT] = {work, out, x ? x : t->zeros, p ? p : t->zeros, u ? u : t->zeros,
@@ -558,23 +411,27 @@ int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p
   double *dst[2] = {work, out};
   const entry *e = t->ent;
   for (const batch *b = t->bat, *end = t->bat + t->nbatch; b < end; b++) {
-    if (b->strided) {
-      eval_strided(b, src, dst);
-      e += b->n;
-      continue;
-    }
     double *D = dst[b->arr[0]];
     const double *A = src[b->arr[1]], *B = src[b->arr[2]], *C = src[b->arr[3]], *E = src[b->arr[4]];
     int n = b->n;
-#define TA A[e[i].a]
-#define TB B[e[i].b]
-#define TC C[e[i].c]
-#define TE E[e[i].e]
+    /* two entries a step (in order: a batch may run on into the next level, whose entries
+    ** read what the earlier ones wrote) */
+#define TA A[q->a]
+#define TB B[q->b]
+#define TC C[q->c]
+#define TE E[q->e]
     switch (b->op) {
-#define X(name, dop, syn, expr) \
-  case T_##name:                \
-    for (int i = 0; i < n; i++) D[e[i].d] = (expr); \
-    break;
+#define X(name, dop, syn, expr)                     \
+  case T_##name: {                                  \
+    const entry *q = e, *last = e + (n & ~1);       \
+    for (; q < last; q++) {                         \
+      D[q->d] = (expr);                             \
+      q++;                                          \
+      D[q->d] = (expr);                             \
+    }                                               \
+    if (n & 1) D[q->d] = (expr);                    \
+    break;                                          \
+  }
       TAPE_OPS(X)
 #undef X
     default: break;
@@ -647,10 +504,8 @@ static void bind_leaf(explain_ctx *c, FILE *out, int arr, int index) {
 
 void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud) {
   if (!t || !out) return;
-  int nstrided = 0;
-  for (int b = 0; b < t->nbatch; b++) nstrided += t->bat[b].strided;
-  fprintf(out, "; tape: %d instructions in %d batches (%d strided), %d work slots, %d constants, %d roots\n",
-          t->ninstr, t->nbatch, nstrided, t->nwork, t->nconst, t->nroots);
+  fprintf(out, "; tape: %d instructions in %d batches, %d work slots, %d constants, %d roots\n",
+          t->ninstr, t->nbatch, t->nwork, t->nconst, t->nroots);
   fprintf(out, "; registers: %d work, then out[0..%d) from r%d, then the leaves (read in place)\n",
           t->nwork, t->nroots, t->nwork);
   explain_ctx c = {t, namer, ud, {NULL, NULL, NULL}, 0, 0};
