@@ -23,6 +23,7 @@
 #include <unistd.h>
 
 #include "bg.h"
+#include "ctba.h"
 
 /* ---- timing and statistics -------------------------------------------------------------- */
 
@@ -300,6 +301,7 @@ static int rhs_only(long evals) {
   } else {
     printf("    emitted C not measured: %s\n", er.why);
   }
+
   bg_model_free(&m);
   free(chain17);
   return 0;
@@ -350,8 +352,14 @@ int main(int argc, char **argv) {
     free(text);
   }
 
-  /* (d) tape vs emitted C */
+  /* (d) tape vs emitted C: the chain, and the CTBA vehicle (nonlinear, 37 states) */
   emit_result er = bench_emitted(m, quick ? 50000L : 500000L);
+  bg_model *veh = NULL;
+  char verr[1024];
+  emit_result ev;
+  memset(&ev, 0, sizeof ev);
+  if (ctba_build(NULL, "vehicle.bg", &veh, verr, sizeof verr) == 0) ev = bench_emitted(veh, quick ? 20000L : 200000L);
+  else snprintf(ev.why, sizeof ev.why, "%s", verr);
 
   printf("ctba engine benchmark%s\n\n", quick ? " (quick)" : "");
   printf("%-58s %14s\n", "measurement", "value");
@@ -384,6 +392,15 @@ int main(int argc, char **argv) {
   } else {
     printf("    emitted C not measured: %s\n", er.why);
   }
+  if (ev.ok) {
+    printf("%-58s %11.1f ns\n", "(d) rhs, tape, CTBA vehicle (model/vehicle.bg)", ev.tape_ns);
+    printf("%-58s %11.1f ns\n", "    rhs, emitted C -O2 (dlopen)", ev.c_ns);
+    printf("%-58s %14.2f\n", "    tape / emitted C", ev.tape_ns / ev.c_ns);
+    printf("%-58s %14.1e\n", "    max relative difference tape vs C", ev.max_rel_diff);
+  } else {
+    printf("    vehicle not measured: %s\n", ev.why);
+  }
+  bg_model_free(&veh);
   printf("\npeer (BondGraphTools 0.4.6, Python/sympy, same machine; bondgraph-cases.md):\n");
   printf("%-58s %11.0f ms\n", "    derive equations, 34-state chain", 17000.0);
   printf("%-58s %11.0f ms\n", "    derive equations, quarter car", 330.0);
