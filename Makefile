@@ -5,7 +5,7 @@ JOBS  ?= 2
 OUT   ?= ctba-report
 FUZZ_SECONDS ?= 60
 
-.PHONY: all deps build run test asan fuzz bench clean
+.PHONY: all deps build run test valgrind asan fuzz bench clean
 
 all: build
 
@@ -21,8 +21,12 @@ run: build
 
 test: build
 	@cd $(BUILD) && ctest --output-on-failure -j $(JOBS)
+	@sh scripts/valgrind-tests.sh $(BUILD)
 	@$(MAKE) --no-print-directory asan
 	@$(MAKE) --no-print-directory fuzz
+
+valgrind: build
+	@sh scripts/valgrind-tests.sh $(BUILD)
 
 asan: deps
 	@cmake -S . -B $(BUILD)-asan -DCMAKE_BUILD_TYPE=Debug -DCTBA_SANITIZE=ON >/dev/null

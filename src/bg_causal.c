@@ -4,7 +4,9 @@
 ** Works on the flat graph's bonds, setting bond->eside (which end sets the effort):
 **   1. each source gets its required causality, then propagates;
 **   2. each storage element (I, C, fields) gets preferred integral causality, then propagates;
-**      one already fixed the other way is in derivative causality;
+**      one already fixed the other way is in derivative causality: with a linear law (I m = ...,
+**      C k = ... or c = ...) the equation builder reduces it (no state: its momentum m f or
+**      displacement c e follows the rest of the graph), a nonlinear one is refused;
 **   3. each remaining R gets an arbitrary (resistance) causality, then propagates: it marks an
 **      algebraic loop, whose flow becomes an algebraic unknown of the equation builder;
 **   4. bonds left (junction structures alone) are chosen arbitrarily, likewise unknowns.
@@ -55,6 +57,13 @@ static int add_problem(bg_model *m, int kind, int node, int bond, const char *fm
   if (!p->text) return BG_ENOMEM;
   m->nproblems++;
   return 0;
+}
+
+/* A storage element in derivative causality that the equation builder reduces (reducible() in
+** bg_eqn.c is the same test): a linear law, p = m f (inertia) or q = c e, e = k q (compliance).
+** Fields and nonlinear laws are not. */
+static int reducible(const bg_node_t *nd) {
+  return (nd->kind == BG_E_I && nd->law == 'm') || (nd->kind == BG_E_C && (nd->law == 'c' || nd->law == 'k'));
 }
 
 static int push(scap *S, int n) {
@@ -193,11 +202,18 @@ int bg_causality(bg_model *m) {
         nd->derivative = 1;
         char bd[256];
         bond_desc(m, b, bd, sizeof bd);
-        rc = add_problem(m, 1, i, b,
-                         "%s '%s' is in derivative causality (bond %s): its %s is fixed by the rest of the graph, so it "
-                         "stores no independent state; merge it with the storage it is rigidly tied to, or add a "
-                         "compliance/inertia between them",
-                         bg_ekind_synopsis(nd->kind), nd->name, bd, want ? "displacement" : "momentum");
+        if (reducible(nd))
+          rc = add_problem(m, 1, i, b,
+                           "%s '%s' is in derivative causality (bond %s): reduced, it has no state (its %s is %s, "
+                           "%s set by the rest of the graph; its %s is the rate of that)",
+                           bg_ekind_synopsis(nd->kind), nd->name, bd, want ? "displacement" : "momentum",
+                           want ? (nd->law == 'c' ? "c*e" : "e/k") : "m*f", want ? "e" : "f", want ? "flow" : "effort");
+        else
+          rc = add_problem(m, 1, i, b,
+                           "%s '%s' is in derivative causality (bond %s): its %s is fixed by the rest of the graph, so "
+                           "it stores no independent state; merge it with the storage it is rigidly tied to, or add a "
+                           "compliance/inertia between them",
+                           bg_ekind_synopsis(nd->kind), nd->name, bd, want ? "displacement" : "momentum");
       }
       if (!rc) rc = drain(&S);
     }
@@ -268,6 +284,7 @@ int bg_causality(bg_model *m) {
   int worst = 0;
   for (int i = 0; i < m->nproblems; i++) {
     bg_problem *p = &m->problems[i];
+    if (p->kind == 1 && reducible(&m->nodes[p->node])) continue;   /* a note, not an error */
     int st = p->kind == 0 ? BG_ECAUSAL : p->kind == 1 ? BG_EDERIV : BG_ELOOP;
     if (!worst) worst = bg_error(m, st, &m->nodes[p->node].loc, "%s", p->text);
   }
