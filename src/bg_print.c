@@ -257,12 +257,6 @@ static void dot_node(const bg_model *m, FILE *out, int i, const char *indent) {
   fprintf(out, "];\n");
 }
 
-/* Length of the instance prefix of a flattened name ("rear.arm.x" -> "rear.arm."), 0 at top. */
-static size_t scope_len(const char *name) {
-  const char *d = strrchr(name, '.');
-  return d ? (size_t)(d - name + 1) : 0;
-}
-
 int bg_model_write_dot_subset(const bg_model *m, FILE *out, const char *prefix) {
   if (!m || !m->elaborated) return BG_ESTATE;
   if (!prefix) prefix = "";
@@ -295,7 +289,6 @@ int bg_model_write_dot_subset(const bg_model *m, FILE *out, const char *prefix) 
     }
     fprintf(out, "  }\n");
   }
-  (void)scope_len;
   int ell = 0;
   for (int b = 0; b < m->nbonds; b++) {
     const bg_bond *bd = &m->bonds[b];
@@ -330,12 +323,6 @@ int bg_model_write_dot_subset(const bg_model *m, FILE *out, const char *prefix) 
 
 int bg_model_write_dot(const bg_model *m, FILE *out) { return bg_model_write_dot_subset(m, out, ""); }
 
-static void c_ident(char *out, size_t n, const char *s) {
-  size_t k = 0;
-  for (; *s && k + 1 < n; s++) out[k++] = (isalnum((unsigned char)*s) || *s == '_') ? *s : '_';
-  out[k] = 0;
-}
-
 int bg_model_emit_c(const bg_model *m, FILE *out) {
   if (!compiled(m)) return BG_ESTATE;
   bg_model *mm = (bg_model *)m;
@@ -350,9 +337,6 @@ int bg_model_emit_c(const bg_model *m, FILE *out) {
   fprintf(out, "%s};\nstatic const double bg_param_defaults[] = {", m->nparams ? "" : "0");
   for (int k = 0; k < m->nparams; k++) fprintf(out, "%s%.17g", k ? ", " : "", m->params[k].value);
   fprintf(out, "%s};\n\n", m->nparams ? "" : "0");
-  char id[512];
-  (void)id;
-  (void)c_ident;
   fprintf(out, "/* xdot = f(t, x, p, u) */\n");
   if (bg_emit_c_function(m->dag, m->xdot, m->nx, "bg_rhs", out, bg_leaf_name, &c)) return BG_ENOMEM;
   fprintf(out, "\n/* y = g(t, x, p, u) */\n");
