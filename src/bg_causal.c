@@ -212,7 +212,7 @@ int bg_causality(bg_model *m) {
           rc = add_problem(m, 1, i, b,
                            "%s '%s' is in derivative causality (bond %s): its %s is fixed by the rest of the graph, so "
                            "it stores no independent state; merge it with the storage it is rigidly tied to, or add a "
-                           "compliance/inertia between them",
+                           "compliance/inertia between them (only a linear law, m = ..., k = ... or c = ..., is reduced)",
                            bg_ekind_synopsis(nd->kind), nd->name, bd, want ? "displacement" : "momentum");
       }
       if (!rc) rc = drain(&S);

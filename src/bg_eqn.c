@@ -8,6 +8,10 @@
 ** arbitrarily by the causality stage carries an algebraic unknown z_k on its flow; its residual
 ** z_k - (flow computed through the loop) is affine in z for linear loops, and the unknowns are
 ** eliminated symbolically (Gaussian elimination on DAG expressions) before anything is taped.
+** A linear storage element in derivative causality has no state: an unknown z_k carries the
+** effort it sets (inertia) or its flow (compliance), with the residual z_k - d/dt(m f) or
+** z_k - d/dt(c e), the time derivative taken along the state derivatives (which hold the
+** unknowns), so it joins the same affine system.
 ** Sign conventions: on every bond power is positive along its arrow; an element's own variables
 ** are e_el = e, f_el = sigma f, with sigma = +1 when the bond has the element's standard
 ** orientation (into I, C, R, fields, TF/GY port 1; out of sources, TF/GY port 2).
@@ -26,6 +30,7 @@ typedef struct {
   bg_ex *modulus;          /* per node: TF/GY modulus, linear law parameter */
   int nz;
   int *zbond;              /* bond of unknown k */
+  int *znode;              /* element of unknown k in derivative causality, -1 for a loop */
   int status;
 } eqb;
 
@@ -415,6 +420,63 @@ static bg_ex ifield_flow(eqb *E, int n, int port) {
   return b[port - 1];
 }
 
+/* ---- derivative causality ------------------------------------------------------------------ */
+
+/* Reduced when linear (reducible() in bg_causal.c is the same test): p = m f, q = c e, e = k q. */
+static int reducible(const bg_node_t *nd) {
+  return (nd->kind == BG_E_I && nd->law == 'm') || (nd->kind == BG_E_C && (nd->law == 'c' || nd->law == 'k'));
+}
+
+static bg_ex deriv_refused(eqb *E, int n) {
+  bg_node_t *nd = &E->m->nodes[n];
+  fail(E, BG_EDERIV, &nd->loc,
+       "%s '%s' is in derivative causality and the engine reduces only an inertia or compliance with a linear "
+       "law (m = ..., k = ... or c = ...): merge it with the storage it is rigidly tied to, or add a compliance/inertia between them",
+       bg_ekind_synopsis(nd->kind), nd->name);
+  return BG_EX_NONE;
+}
+
+/* d/dt of g(x, u, t) along the motion: sum_j dg/dx_j xdot_j + sum_i dg/du_i du_i/dt + dg/dt, with
+** du_i/dt the time derivative of input i's own expression.  xdot and uex must be built. */
+static bg_ex time_derivative(eqb *E, bg_ex g) {
+  bg_model *m = E->m;
+  bg_dag *d = E->d;
+  bg_ex r = bg_dag_diff(d, g, BG_OP_TIME, 0);
+  for (int j = 0; j < m->nx; j++)
+    if (bg_dag_depends(d, g, BG_OP_STATE, j)) r = bg_dag_add(d, r, bg_dag_mul(d, bg_dag_diff(d, g, BG_OP_STATE, j), m->xdot[j]));
+  for (int i = 0; i < m->ninputs; i++)
+    if (bg_dag_depends(d, g, BG_OP_INPUT, i))
+      r = bg_dag_add(d, r, bg_dag_mul(d, bg_dag_diff(d, g, BG_OP_INPUT, i), bg_dag_diff(d, m->uex[i], BG_OP_TIME, 0)));
+  return r;
+}
+
+/* The residual of the unknown of element n in derivative causality (bond b):
+**   inertia:    z = e_el = d/dt (m f_el),             f_el = sigma f set by the graph;
+**   compliance: z = f = sigma f_el = sigma d/dt q,    q = c e or e / k, e set by the graph. */
+static bg_ex deriv_residual(eqb *E, int k, int n, int b) {
+  bg_model *m = E->m;
+  bg_dag *d = E->d;
+  bg_node_t *nd = &m->nodes[n];
+  double s = sigma(m, b, n, 1);
+  bg_ex g, par = law_ex(E, n, 0, BG_EX_NONE);
+  if (nd->kind == BG_E_I) g = bg_dag_mul(d, par, sgn(E, s, flw(E, b)));
+  else if (nd->law == 'c') g = bg_dag_mul(d, par, eff(E, b));
+  else g = bg_dag_div(d, eff(E, b), par);
+  if (E->status) return BG_EX_NONE;
+  if (bg_dag_depends(d, g, BG_OP_UNKNOWN, -1)) {
+    char who[400];
+    snprintf(who, sizeof who, "%s '%s'", bg_ekind_synopsis(nd->kind), nd->name);
+    fail(E, BG_EDERIV, &nd->loc,
+         "%s is in derivative causality and its %s depends on an algebraic unknown (an algebraic loop or another "
+         "element in derivative causality): the engine cannot reduce it; merge it with the storage it is rigidly tied "
+         "to, or add a compliance/inertia between them",
+         who, nd->kind == BG_E_I ? "momentum" : "displacement");
+    return BG_EX_NONE;
+  }
+  bg_ex rate = time_derivative(E, g);
+  return bg_dag_sub(d, bg_dag_leaf(d, BG_OP_UNKNOWN, k), nd->kind == BG_E_I ? rate : sgn(E, s, rate));
+}
+
 static bg_ex effort_by(eqb *E, int n, int b) {
   bg_model *m = E->m;
   bg_dag *d = E->d;
@@ -423,6 +485,7 @@ static bg_ex effort_by(eqb *E, int n, int b) {
   switch (nd->kind) {
     case BG_E_SE: case BG_E_MSE: return law_ex(E, n, 0, BG_EX_NONE);
     case BG_E_C: {
+      if (nd->derivative) break;
       bg_ex q = bg_dag_leaf(d, BG_OP_STATE, nd->state0);
       if (nd->law == 'k') return bg_dag_mul(d, law_ex(E, n, 0, BG_EX_NONE), q);
       if (nd->law == 'c') return bg_dag_div(d, q, law_ex(E, n, 0, BG_EX_NONE));
@@ -477,6 +540,7 @@ static bg_ex effort_by(eqb *E, int n, int b) {
     }
     default: break;
   }
+  if (nd->derivative) return deriv_refused(E, n);
   fail(E, BG_EMODEL, &nd->loc, "%s '%s' cannot set an effort here", bg_ekind_synopsis(nd->kind), nd->name);
   return BG_EX_NONE;
 }
@@ -490,6 +554,7 @@ static bg_ex flow_by(eqb *E, int n, int b) {
   switch (nd->kind) {
     case BG_E_SF: case BG_E_MSF: return sgn(E, sg, law_ex(E, n, 0, BG_EX_NONE));
     case BG_E_I: {
+      if (nd->derivative) break;
       bg_ex p = bg_dag_leaf(d, BG_OP_STATE, nd->state0);
       bg_ex f = nd->law == 'm' ? bg_dag_div(d, p, law_ex(E, n, 0, BG_EX_NONE)) : law_ex(E, n, 'p', p);
       return sgn(E, sg, f);
@@ -535,6 +600,7 @@ static bg_ex flow_by(eqb *E, int n, int b) {
     }
     default: break;
   }
+  if (nd->derivative) return deriv_refused(E, n);
   fail(E, BG_EMODEL, &nd->loc, "%s '%s' cannot set a flow here", bg_ekind_synopsis(nd->kind), nd->name);
   return BG_EX_NONE;
 }
@@ -595,13 +661,14 @@ int bg_equations(bg_model *m) {
   E->f_busy = bg_calloc((size_t)nb + 1, 1);
   E->modulus = bg_malloc(((size_t)m->nnodes + 1) * sizeof(bg_ex));
   E->zbond = bg_malloc(((size_t)nb + 1) * sizeof(int));
+  E->znode = bg_malloc(((size_t)nb + 1) * sizeof(int));
   m->xdot = bg_malloc(((size_t)nx + 1) * sizeof(bg_ex));
   m->x0ex = bg_malloc(((size_t)nx + 1) * sizeof(bg_ex));
   m->yex = bg_malloc(((size_t)m->noutputs + 1) * sizeof(bg_ex));
   m->uex = bg_malloc(((size_t)m->ninputs + 1) * sizeof(bg_ex));
   bg_ex *res = bg_malloc(((size_t)nb + 1) * sizeof(bg_ex));
   int rc = 0;
-  if (!m->dag || !E->e_memo || !E->f_memo || !E->e_busy || !E->f_busy || !E->modulus || !E->zbond || !m->xdot ||
+  if (!m->dag || !E->e_memo || !E->f_memo || !E->e_busy || !E->f_busy || !E->modulus || !E->zbond || !E->znode || !m->xdot ||
       !m->x0ex || !m->yex || !m->uex || !res) {
     rc = bg_error(m, BG_ENOMEM, NULL, "out of memory");
     goto done;
@@ -614,7 +681,23 @@ int bg_equations(bg_model *m) {
     if (m->bonds[b].loop_var < 0) continue;
     m->bonds[b].loop_var = E->nz;
     E->zbond[E->nz] = b;
+    E->znode[E->nz] = -1;
     E->f_memo[b] = bg_dag_leaf(d, BG_OP_UNKNOWN, E->nz);
+    E->nz++;
+  }
+  /* storage in derivative causality: an unknown for the effort it sets (I) or its flow (C) */
+  for (int n = 0; n < m->nnodes && !E->status; n++) {
+    bg_node_t *nd = &m->nodes[n];
+    if (!nd->derivative) continue;
+    if (!reducible(nd)) {
+      deriv_refused(E, n);
+      break;
+    }
+    int b = nd->port_bond[0];
+    E->zbond[E->nz] = b;
+    E->znode[E->nz] = n;
+    if (nd->kind == BG_E_I) E->e_memo[b] = bg_dag_leaf(d, BG_OP_UNKNOWN, E->nz);
+    else E->f_memo[b] = bg_dag_leaf(d, BG_OP_UNKNOWN, E->nz);
     E->nz++;
   }
   /* state derivatives */
@@ -626,8 +709,9 @@ int bg_equations(bg_model *m) {
     if (nd->kind == BG_E_I || nd->kind == BG_E_IF) m->xdot[k] = eff(E, b);
     else m->xdot[k] = sgn(E, sigma(m, b, n, port), flw(E, b));
   }
-  /* residuals of the unknowns: z - (flow computed through the loop) */
+  /* residuals of the loop unknowns: z - (flow computed through the loop) */
   for (int k = 0; k < E->nz && !E->status; k++) {
+    if (E->znode[k] >= 0) continue;
     int b = E->zbond[k];
     bg_bond *bd = &m->bonds[b];
     int n = bd->eside == BG_CAUSE_TAIL ? bd->head : bd->tail;
@@ -651,12 +735,24 @@ int bg_equations(bg_model *m) {
         break;
       }
       case BG_E_I: {
+        if (nd->derivative) {   /* m f^2 / 2, f set by the graph */
+          bg_ex f = flw(E, nd->port_bond[0]);
+          stored = bg_dag_add(d, stored, bg_dag_mul(d, bg_dag_const(d, 0.5), bg_dag_mul(d, law_ex(E, n, 0, BG_EX_NONE), bg_dag_mul(d, f, f))));
+          break;
+        }
         bg_ex p = bg_dag_leaf(d, BG_OP_STATE, nd->state0);
         if (nd->law == 'm') stored = bg_dag_add(d, stored, bg_dag_div(d, bg_dag_mul(d, p, p), bg_dag_mul(d, bg_dag_const(d, 2), law_ex(E, n, 0, BG_EX_NONE))));
         else linear = 0;
         break;
       }
       case BG_E_C: {
+        if (nd->derivative) {   /* c e^2 / 2 = e^2 / (2 k), e set by the graph */
+          bg_ex e = eff(E, nd->port_bond[0]);
+          bg_ex ee = bg_dag_mul(d, bg_dag_const(d, 0.5), bg_dag_mul(d, e, e));
+          bg_ex par = law_ex(E, n, 0, BG_EX_NONE);
+          stored = bg_dag_add(d, stored, nd->law == 'c' ? bg_dag_mul(d, ee, par) : bg_dag_div(d, ee, par));
+          break;
+        }
         bg_ex q = bg_dag_leaf(d, BG_OP_STATE, nd->state0);
         bg_ex qq = bg_dag_mul(d, bg_dag_const(d, 0.5), bg_dag_mul(d, q, q));
         if (nd->law == 'k') stored = bg_dag_add(d, stored, bg_dag_mul(d, qq, law_ex(E, n, 0, BG_EX_NONE)));
@@ -707,6 +803,10 @@ int bg_equations(bg_model *m) {
       m->x0ex[k] = conv(E, nd->init_ax, nd->init_scope, &cx);
     }
   }
+  /* residuals of the storage in derivative causality: they need the state derivatives and the
+  ** inputs' expressions, built above */
+  for (int k = 0; k < E->nz && !E->status; k++)
+    if (E->znode[k] >= 0) res[k] = deriv_residual(E, k, E->znode[k], E->zbond[k]);
   if (E->status) {
     rc = E->status;
     goto done;
@@ -727,7 +827,12 @@ int bg_equations(bg_model *m) {
       c[i] = bg_dag_neg(d, bg_dag_subst(d, res[i], BG_OP_UNKNOWN, nz, zero));
       for (int j = 0; j < nz; j++) {
         A[i * nz + j] = bg_dag_diff(d, res[i], BG_OP_UNKNOWN, j);
-        if (bg_dag_depends(d, A[i * nz + j], BG_OP_UNKNOWN, -1)) {
+        if (bg_dag_depends(d, A[i * nz + j], BG_OP_UNKNOWN, -1) && E->znode[i] >= 0) {
+          bg_node_t *nd = &m->nodes[E->znode[i]];
+          fail(E, BG_EDERIV, &nd->loc, "%s '%s' is in derivative causality and the rate of its state depends "
+               "nonlinearly on the efforts and flows the reduction solves for: merge it with the storage it is rigidly "
+               "tied to, or add a compliance/inertia between them", bg_ekind_synopsis(nd->kind), nd->name);
+        } else if (bg_dag_depends(d, A[i * nz + j], BG_OP_UNKNOWN, -1)) {
           bg_bond *bd = &m->bonds[E->zbond[i]];
           char buf[600];
           snprintf(buf, sizeof buf, "%s -> %s", m->nodes[bd->tail].name, m->nodes[bd->head].name);
@@ -741,6 +846,7 @@ int bg_equations(bg_model *m) {
       for (int i = 0; i < m->noutputs; i++) m->yex[i] = bg_dag_subst(d, m->yex[i], BG_OP_UNKNOWN, nz, c);
       pd = bg_dag_subst(d, pd, BG_OP_UNKNOWN, nz, c);
       ps = bg_dag_subst(d, ps, BG_OP_UNKNOWN, nz, c);
+      stored = bg_dag_subst(d, stored, BG_OP_UNKNOWN, nz, c);
     }
     bg_free(A); bg_free(c); bg_free(zero);
     if (E->status) {
@@ -760,6 +866,7 @@ done:
   bg_free(E->f_busy);
   bg_free(E->modulus);
   bg_free(E->zbond);
+  bg_free(E->znode);
   bg_free(res);
   return rc;
 }

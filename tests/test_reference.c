@@ -533,64 +533,193 @@ static void test_dampers_series(void **st) {
 
 /* ---- derivative causality -------------------------------------------------------------- */
 
-/* Compile a model with dependent storage elements.  Returns NULL after checking a clean
-** refusal (BG_EDERIV, "file:line:col: error:" naming one of the elements), or the compiled
-** model if the engine reduced it. */
-static bg_model *load_deriv(const char *path, const char *elem_a, const char *elem_b) {
+/* Compile model text given as a string; returns the status, the model in *out. */
+static int compile_text(const char *name, const char *text, bg_model **out) {
   bg_model *m = bg_model_new();
   assert_non_null(m);
-  assert_int_equal(bg_model_load_file(m, path), BG_OK);
-  int rc = bg_model_compile(m);
-  if (rc == BG_OK) return m;
-  const char *msg = bg_model_errmsg(m);
-  if (rc != BG_EDERIV) fail_msg("%s: expected BG_OK or BG_EDERIV, got %d: %s", path, rc, msg);
-  if (!strstr(msg, ": error: ")) fail_msg("message lacks ': error: ': %s", msg);
-  if (strncmp(msg, path, strlen(path)) != 0 && !strstr(msg, ".bg:"))
-    fail_msg("message lacks the file location: %s", msg);
-  if (!strstr(msg, elem_a) && !strstr(msg, elem_b))
-    fail_msg("message names neither '%s' nor '%s': %s", elem_a, elem_b, msg);
-  /* The causality report still lists the problem. */
-  FILE *f = tmpfile();
-  assert_non_null(f);
-  (void)bg_model_print_causality(m, f);
-  assert_true(ftell(f) > 0);
-  fclose(f);
-  bg_model_free(&m);
-  return NULL;
+  int rc = bg_model_load_string(m, name, text, 1);
+  if (rc == BG_OK) rc = bg_model_compile(m);
+  *out = m;
+  return rc;
 }
 
+/* The causality report names the element and says it was reduced. */
+static void check_reduced_report(const bg_model *m, const char *elem) {
+  char *s = capture(bg_model_print_causality, m);
+  char want[128];
+  snprintf(want, sizeof want, "'%s' is in derivative causality", elem);
+  if (!strstr(s, want) || !strstr(s, "reduced")) fail_msg("causality report lacks the reduction of '%s':\n%s", elem, s);
+  free(s);
+}
+
+/* A nonlinear law in derivative causality is refused: BG_EDERIV, "NAME:line:col: error:" naming
+** the element, and the causality report still lists it. */
+static void check_refused(const char *name, const char *text, const char *elem) {
+  bg_model *m;
+  int rc = compile_text(name, text, &m);
+  const char *msg = bg_model_errmsg(m);
+  if (rc != BG_EDERIV) fail_msg("%s: expected BG_EDERIV, got %d: %s", name, rc, msg);
+  if (strncmp(msg, name, strlen(name)) != 0 || !strstr(msg, ": error: ")) fail_msg("message lacks 'file:line:col: error: ': %s", msg);
+  if (!strstr(msg, elem)) fail_msg("message does not name '%s': %s", elem, msg);
+  char *s = capture(bg_model_print_causality, m);
+  if (!strstr(s, elem)) fail_msg("causality report does not name '%s':\n%s", elem, s);
+  free(s);
+  bg_model_free(&m);
+}
+
+/* Energy bookkeeping: d(stored)/dt = p_source - p_dissipated along the motion, checked with the
+** state derivative and a central difference of the stored energy over x +- xdot (the energy is
+** quadratic in the states here, so the difference is exact up to round-off in E). */
+static void check_power_balance(bg_model *m, double t, const double *x, double tol) {
+  int n = bg_model_nstates(m);
+  assert_true(n <= 4);
+  double xd[4], xp[4], xm[4], ep, em, e, pd, ps;
+  assert_int_equal(bg_model_rhs(m, t, x, xd), BG_OK);
+  assert_int_equal(bg_model_energy(m, t, x, &e, &pd, &ps), BG_OK);
+  double h = 1;
+  for (int i = 0; i < n; i++) {
+    xp[i] = x[i] + h * xd[i];
+    xm[i] = x[i] - h * xd[i];
+  }
+  double pd2, ps2;
+  assert_int_equal(bg_model_energy(m, t, xp, &ep, &pd2, &ps2), BG_OK);
+  assert_int_equal(bg_model_energy(m, t, xm, &em, &pd2, &ps2), BG_OK);
+  near("dE/dt - (p_source - p_dissipated)", (ep - em) / (2 * h), ps - pd, tol * fmax(fmax(fabs(ep), fabs(em)), 1));
+}
+
+/* Two inertias rigidly joined by a transformer (v2 = n v1).  SCAP gives in1 integral causality
+** and in2 derivative causality: in2 has no state, p2 = m2 v2 = m2 n v1, and the effort it sets
+** on j2 is m2 n v1'.  By hand, with the one state p1 = m1 v1 and M = m1 + n^2 m2:
+**   p1' = F - b v1 - n e2 = F - b v1 - n^2 m2 p1'/m1   =>   p1' = (m1 / M) (F - b p1/m1),
+** the single inertia M at v1 (M v1' = F - b v1), so J = -b/M and E = M v1^2 / 2. */
 static void test_tf_inertias(void **st) {
   (void)st;
-  bg_model *m = load_deriv(EX("tf_inertias.bg"), "in1", "in2");
-  if (!m) return;   /* clean refusal */
-  assert_true(bg_model_nstates(m) >= 1);
+  bg_model *m = load(EX("tf_inertias.bg"));
+  assert_int_equal(bg_model_nstates(m), 1);
+  int ip = state(m, "p_in1");
+  assert_int_equal(bg_model_state_index(m, "p_in2"), -1);
+  check_reduced_report(m, "in2");
   double m1 = pval(m, "m1"), m2 = pval(m, "m2"), n = pval(m, "n"), b = pval(m, "b"),
          F = pval(m, "F");
   double M = m1 + n * n * m2;
+  /* right-hand side, Jacobian, energy at a few states, against the equivalent inertia */
+  const double ps_[] = {-3.0, 0.0, 0.7, 12.5};
+  for (size_t k = 0; k < sizeof ps_ / sizeof ps_[0]; k++) {
+    double x[1] = {0}, xd[1], J[1], e, pd, ps;
+    x[ip] = ps_[k];
+    double v1 = x[ip] / m1;
+    assert_int_equal(bg_model_rhs(m, 0.0, x, xd), BG_OK);
+    near_rel("p_in1'", xd[ip], m1 / M * (F - b * v1), 1e-12, 1);
+    assert_int_equal(bg_model_jacobian(m, 0.0, x, J), BG_OK);
+    near_rel("d p_in1'/d p_in1", J[0], -b / M, 1e-12, 1);
+    assert_int_equal(bg_model_energy(m, 0.0, x, &e, &pd, &ps), BG_OK);
+    near_rel("stored energy", e, M * v1 * v1 / 2, 1e-12, 1);
+    near_rel("p_dissipated", pd, b * v1 * v1, 1e-12, 1);
+    near_rel("p_source", ps, F * v1, 1e-12, 1);
+    check_power_balance(m, 0.0, x, 1e-12);
+  }
+  /* the trajectory against the closed form of the equivalent (integration tolerance) */
   int i1 = output(m, "v1"), i2 = output(m, "v2");
   recorder *r = run_rec(m, 1e-10, 1e-13, 5.0, 0.5);
+  assert_true(r->count >= 10);
   for (int k = 0; k < r->count; k++) {
     double t = r->t[k], v1 = F / b * (1 - exp(-b * t / M));
     near("v1", r->y[(size_t)k * (size_t)r->ny + (size_t)i1], v1, 1e-8);
     near("v2", r->y[(size_t)k * (size_t)r->ny + (size_t)i2], n * v1, 1e-8);
   }
   rec_free(r);
+  /* energy over a run: the work integrals balance the stored energy, in2's included */
+  double x[1], en[3], e0, e1, pd, ps;
+  assert_int_equal(bg_model_initial_state(m, x), BG_OK);
+  assert_int_equal(bg_model_energy(m, 0.0, x, &e0, &pd, &ps), BG_OK);
+  bg_sim_opts o = opts(1e-10, 1e-13);
+  int rc = bg_model_simulate(m, &o, 0.0, x, 5.0, 0.01, NULL, NULL, en);
+  if (rc != BG_OK) fail_msg("simulate: %s", bg_model_errmsg(m));
+  assert_int_equal(bg_model_energy(m, 5.0, x, &e1, &pd, &ps), BG_OK);
+  double v1 = x[ip] / m1;
+  near_rel("E(5)", e1, M * v1 * v1 / 2, 1e-12, 1e-12);
+  near_rel("source work - dissipated work", en[0] - en[1], e1 - e0, 1e-7, 1e-3);
+  near("residual", en[2], 0.0, 1e-7 * en[0]);
   bg_model_free(&m);
+  /* a nonlinear law in derivative causality stays refused */
+  check_refused("tf_nonlinear.bg",
+                "SE force e = 2\nI in1 m = 1\nI in2 f = p/2 + p^3\nTF gear m = 3\n1 j1\n1 j2\n"
+                "bond force -> j1\nbond j1 -> in1\nbond j1 -> gear -> j2\nbond j2 -> in2\n",
+                "in2");
 }
 
+/* Two capacitors on one 0-junction share the voltage v: cap1 integral, cap2 derivative (no state,
+** q2 = c2 v, flow c2 v').  By hand, q1 = c1 v:  q1' = i0 - c2 v' - v/R = i0 - (c2/c1) q1' - v/R
+**   =>  q1' = (c1 / (c1 + c2)) (i0 - q1 / (c1 R)),
+** the single capacitor c1 + c2: J = -1 / (R (c1 + c2)), E = (c1 + c2) v^2 / 2. */
 static void test_two_caps(void **st) {
   (void)st;
-  bg_model *m = load_deriv(EX("two_caps.bg"), "cap1", "cap2");
-  if (!m) return;
+  bg_model *m = load(EX("two_caps.bg"));
+  assert_int_equal(bg_model_nstates(m), 1);
+  int iq = state(m, "q_cap1");
+  assert_int_equal(bg_model_state_index(m, "q_cap2"), -1);
+  check_reduced_report(m, "cap2");
   double c1 = pval(m, "c1"), c2 = pval(m, "c2"), R = pval(m, "R"), i0 = pval(m, "i0");
+  const double qs[] = {-1.5, 0.0, 0.25, 4.0};
+  for (size_t k = 0; k < sizeof qs / sizeof qs[0]; k++) {
+    double x[1] = {0}, xd[1], J[1], e, pd, ps;
+    x[iq] = qs[k];
+    double v = x[iq] / c1;
+    assert_int_equal(bg_model_rhs(m, 0.0, x, xd), BG_OK);
+    near_rel("q_cap1'", xd[iq], c1 / (c1 + c2) * (i0 - v / R), 1e-12, 1);
+    assert_int_equal(bg_model_jacobian(m, 0.0, x, J), BG_OK);
+    near_rel("d q_cap1'/d q_cap1", J[0], -1 / (R * (c1 + c2)), 1e-12, 1);
+    assert_int_equal(bg_model_energy(m, 0.0, x, &e, &pd, &ps), BG_OK);
+    near_rel("stored energy", e, (c1 + c2) * v * v / 2, 1e-12, 1);
+    near_rel("p_dissipated", pd, v * v / R, 1e-12, 1);
+    near_rel("p_source", ps, i0 * v, 1e-12, 1);
+    check_power_balance(m, 0.0, x, 1e-12);
+  }
   int iv = output(m, "voltage");
   recorder *r = run_rec(m, 1e-10, 1e-13, 5.0, 0.5);
+  assert_true(r->count >= 10);
   for (int k = 0; k < r->count; k++) {
     double t = r->t[k], v = i0 * R * (1 - exp(-t / (R * (c1 + c2))));
     near("v", r->y[(size_t)k * (size_t)r->ny + (size_t)iv], v, 1e-8);
   }
   rec_free(r);
   bg_model_free(&m);
+
+  /* A capacitor across a time-varying effort source: no state, its flow is c du/dt, the time
+  ** derivative of the input's own expression (u = A sin(w t): c A w cos(w t)).  An R-L branch in
+  ** parallel keeps one state, p_ind' = u - R p/L. */
+  int rc = compile_text("cap_on_source.bg",
+                        "param c = 2\nparam R = 0.5\nparam L = 0.1\nparam A = 3\nparam w = 2\n"
+                        "input u = A*sin(w*t)\nMSE src e = u\nC cap c = c\nR res r = R\nI ind m = L\n"
+                        "0 v\n1 j\nbond src -> v\nbond v -> cap\nbond v -> j\nbond j -> res\nbond j -> ind\n"
+                        "output icap = flow(cap)\noutput isrc = flow(src)\n",
+                        &m);
+  if (rc != BG_OK) fail_msg("cap_on_source.bg: %d: %s", rc, bg_model_errmsg(m));
+  assert_int_equal(bg_model_nstates(m), 1);
+  check_reduced_report(m, "cap");
+  double c = pval(m, "c"), Rr = pval(m, "R"), L = pval(m, "L"), A = pval(m, "A"), w = pval(m, "w");
+  int ic = output(m, "icap"), is = output(m, "isrc");
+  const double ts[] = {0.0, 0.3, 1.1, 2.9};
+  for (size_t k = 0; k < sizeof ts / sizeof ts[0]; k++) {
+    double t = ts[k], x[1] = {0.4 - 0.3 * (double)k}, xd[1], y[2], e, pd, ps;
+    double u = A * sin(w * t), du = A * w * cos(w * t), i = x[0] / L;
+    assert_int_equal(bg_model_rhs(m, t, x, xd), BG_OK);
+    near_rel("p_ind'", xd[0], u - Rr * i, 1e-12, 1);
+    assert_int_equal(bg_model_outputs(m, t, x, y), BG_OK);
+    near_rel("flow(cap)", y[ic], c * du, 1e-12, 1);
+    near_rel("flow(src)", y[is], c * du + i, 1e-12, 1);
+    assert_int_equal(bg_model_energy(m, t, x, &e, &pd, &ps), BG_OK);
+    near_rel("stored energy", e, x[0] * x[0] / (2 * L) + c * u * u / 2, 1e-12, 1);
+    near_rel("p_source", ps, u * (c * du + i), 1e-12, 1);
+    near_rel("p_dissipated", pd, Rr * i * i, 1e-12, 1);
+  }
+  bg_model_free(&m);
+
+  /* a nonlinear law in derivative causality stays refused */
+  check_refused("caps_nonlinear.bg",
+                "SF source f = 2\nC cap1 c = 1\nC cap2 e = q/3 + q^3\nR leak r = 0.5\n0 v\n"
+                "bond source -> v\nbond v -> cap1\nbond v -> cap2\nbond v -> leak\n",
+                "cap2");
 }
 
 /* ---- energy ---------------------------------------------------------------------------- */
