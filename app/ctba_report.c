@@ -585,7 +585,7 @@ static void print_summary(const report_data *d, const char *dir) {
       for (int i = 0; i < d->kc[t].nmetrics; i++) {
         const ctba_metric *mt = &d->kc[t].metrics[i];
         if (find_range(ctba_kc_test_key(d->kc[t].test), mt->name) != (int)q) continue;
-        char l[96];
+        char l[192];
         snprintf(l, sizeof l, "%s: %s", ctba_kc_test_name(d->kc[t].test), mt->label[0] ? mt->label : mt->name);
         printf("  %-62.62s %12.4g  %s\n", l, mt->value, mt->unit);
         t = d->nkc - 1;

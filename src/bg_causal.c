@@ -59,13 +59,6 @@ static int add_problem(bg_model *m, int kind, int node, int bond, const char *fm
   return 0;
 }
 
-/* A storage element in derivative causality that the equation builder reduces (reducible() in
-** bg_eqn.c is the same test): a linear law, p = m f (inertia) or q = c e, e = k q (compliance).
-** Fields and nonlinear laws are not. */
-static int reducible(const bg_node_t *nd) {
-  return (nd->kind == BG_E_I && nd->law == 'm') || (nd->kind == BG_E_C && (nd->law == 'c' || nd->law == 'k'));
-}
-
 static int push(scap *S, int n) {
   if (S->inq[n]) return 0;
   if (bg_grow((void **)&S->queue, &S->capq, S->nq + 1, sizeof(int))) return BG_ENOMEM;
@@ -202,7 +195,7 @@ int bg_causality(bg_model *m) {
         nd->derivative = 1;
         char bd[256];
         bond_desc(m, b, bd, sizeof bd);
-        if (reducible(nd))
+        if (bg_storage_reducible(nd))
           rc = add_problem(m, 1, i, b,
                            "%s '%s' is in derivative causality (bond %s): reduced, it has no state (its %s is %s, "
                            "%s set by the rest of the graph; its %s is the rate of that)",
@@ -284,7 +277,7 @@ int bg_causality(bg_model *m) {
   int worst = 0;
   for (int i = 0; i < m->nproblems; i++) {
     bg_problem *p = &m->problems[i];
-    if (p->kind == 1 && reducible(&m->nodes[p->node])) continue;   /* a note, not an error */
+    if (p->kind == 1 && bg_storage_reducible(&m->nodes[p->node])) continue;   /* a note, not an error */
     int st = p->kind == 0 ? BG_ECAUSAL : p->kind == 1 ? BG_EDERIV : BG_ELOOP;
     if (!worst) worst = bg_error(m, st, &m->nodes[p->node].loc, "%s", p->text);
   }

@@ -422,11 +422,6 @@ static bg_ex ifield_flow(eqb *E, int n, int port) {
 
 /* ---- derivative causality ------------------------------------------------------------------ */
 
-/* Reduced when linear (reducible() in bg_causal.c is the same test): p = m f, q = c e, e = k q. */
-static int reducible(const bg_node_t *nd) {
-  return (nd->kind == BG_E_I && nd->law == 'm') || (nd->kind == BG_E_C && (nd->law == 'c' || nd->law == 'k'));
-}
-
 static bg_ex deriv_refused(eqb *E, int n) {
   bg_node_t *nd = &E->m->nodes[n];
   fail(E, BG_EDERIV, &nd->loc,
@@ -689,7 +684,7 @@ int bg_equations(bg_model *m) {
   for (int n = 0; n < m->nnodes && !E->status; n++) {
     bg_node_t *nd = &m->nodes[n];
     if (!nd->derivative) continue;
-    if (!reducible(nd)) {
+    if (!bg_storage_reducible(nd)) {
       deriv_refused(E, n);
       break;
     }

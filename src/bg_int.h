@@ -228,7 +228,8 @@ typedef struct {
 } bg_bond;
 
 typedef struct {
-  int kind;              /* 0 conflict at junction, 1 derivative causality, 2 algebraic loop, 3 other */
+  int kind;              /* 0 conflict at junction, 1 derivative causality (fatal unless the element
+                         ** is bg_storage_reducible), 2 algebraic loop, 3 other */
   int node;
   int bond;
   char *text;
@@ -262,7 +263,7 @@ struct bg_model {
   bg_ex *x0ex;               /* nx: initial values */
   bg_ex e_stored, p_diss, p_src;
   int linear_energy;         /* stored energy has a closed form */
-  int nz;                    /* algebraic unknowns eliminated */
+  int nz;                    /* algebraic unknowns eliminated (loops and reduced storage) */
   /* tapes */
   bg_tape *t_rhs, *t_out, *t_in, *t_pow, *t_jac, *t_bjac, *t_cjac, *t_djac;
   int *jac_i, *jac_j; int njac;          /* sparsity of J (row, col) */
@@ -288,6 +289,12 @@ struct bg_model {
 int bg_read_text(bg_model *m, const char *path, const bg_loc *loc, char **out);
 int bg_elaborate(bg_model *m);
 int bg_scope_lookup(bg_scope *s, const char *name, bg_sym **out, int climb);
+/* A storage element in derivative causality that the equation builder reduces: a linear law,
+** p = m f (inertia) or q = c e, e = k q (compliance).  Fields and nonlinear laws are not. */
+static inline int bg_storage_reducible(const bg_node_t *nd) {
+  return (nd->kind == BG_E_I && nd->law == 'm') || (nd->kind == BG_E_C && (nd->law == 'c' || nd->law == 'k'));
+}
+
 /* causality (bg_causal.c) */
 int bg_causality(bg_model *m);
 /* equations (bg_eqn.c) */

@@ -95,11 +95,21 @@ int bg_model_print_causality(const bg_model *m, FILE *out) {
         fprintf(out, "  bond %s -> %s was chosen arbitrarily inside a junction structure\n", m->nodes[m->bonds[b].tail].name,
                 m->nodes[m->bonds[b].head].name);
   }
-  fprintf(out, "problems (%d):\n", m->nproblems);
-  for (int i = 0; i < m->nproblems; i++) {
-    const bg_problem *p = &m->problems[i];
-    const bg_loc *l = &m->nodes[p->node].loc;
-    fprintf(out, "  %s:%d:%d: %s\n", l->file ? l->file : "?", l->line, l->col, p->text);
+  /* a storage element in derivative causality that was reduced is a note, not a problem */
+  int nnotes = 0;
+  for (int i = 0; i < m->nproblems; i++)
+    nnotes += m->problems[i].kind == 1 && bg_storage_reducible(&m->nodes[m->problems[i].node]);
+  for (int pass = 0; pass < 2; pass++) {
+    int want_notes = pass == 0;
+    if (want_notes && !nnotes) continue;
+    fprintf(out, "%s (%d):\n", want_notes ? "notes" : "problems", want_notes ? nnotes : m->nproblems - nnotes);
+    for (int i = 0; i < m->nproblems; i++) {
+      const bg_problem *p = &m->problems[i];
+      int note = p->kind == 1 && bg_storage_reducible(&m->nodes[p->node]);
+      if (note != want_notes) continue;
+      const bg_loc *l = &m->nodes[p->node].loc;
+      fprintf(out, "  %s:%d:%d: %s\n", l->file ? l->file : "?", l->line, l->col, p->text);
+    }
   }
   return 0;
 }
