@@ -460,7 +460,7 @@ int ctba_step_steer_sim(bg_model *m, const ctba_step_opts *o, ctba_step_result *
   if (!(o->speed_kph > 0) || !(o->t_end_s > o->t_step_s + o->ramp_s + SS_WINDOW) || !(o->ramp_s >= 0) ||
       !(o->t_step_s >= 0) || !(o->dt_out_s > 0) || !isfinite(o->steer_deg) || o->steer_deg == 0 || o->speed_gain < 0)
     return set_err(err, errlen, BG_EARG,
-                   "step steer: need speed > 0, steer != 0, ramp >= 0, gain >= 0 and t_end > t_step + ramp + %.1f s",
+                   "need speed > 0, steer != 0, ramp >= 0, gain >= 0 and t_end > t_step + ramp + %.1f s",
                    SS_WINDOW);
   dyn_run r;
   memset(&r, 0, sizeof r);

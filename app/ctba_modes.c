@@ -204,8 +204,8 @@ static void name_mode(const bg_model *m, const double *vr, const double *w, cons
 int ctba_modes_run(const ctba_ctx *ctx, double speed_kph, ctba_mode **modes, int *nmodes, char *err, size_t errlen) {
   *modes = NULL;
   *nmodes = 0;
-  if (!(speed_kph >= 0) || !isfinite(speed_kph)) {
-    snprintf(err, errlen, "the speed must be a non-negative number of km/h (got %g)", speed_kph);
+  if (!(speed_kph > 0) || !isfinite(speed_kph)) {   /* the tyre laws need forward speed */
+    snprintf(err, errlen, "the speed must be a positive number of km/h (got %g): the linear tyre laws need forward speed", speed_kph);
     return BG_EARG;
   }
   bg_model *m;
@@ -330,8 +330,8 @@ int ctba_cmd_modes(ctba_ctx *ctx, int argc, char **argv) {
     if (!strcmp(argv[i], "--speed") && i + 1 < argc) {
       char *end;
       speed = strtod(argv[++i], &end);
-      if (end == argv[i] || *end || !(speed >= 0)) {
-        fprintf(stderr, "ctba: error: --speed needs a non-negative number of km/h, not '%s'\n", argv[i]);
+      if (end == argv[i] || *end || !(speed > 0)) {
+        fprintf(stderr, "ctba: error: --speed needs a positive number of km/h, not '%s'\n", argv[i]);
         return 2;
       }
     } else {

@@ -129,7 +129,9 @@ int ctba_build(const ctba_ctx *ctx, const char *top, bg_model **out, char *err, 
   }
   if (!rc) rc = bg_model_compile(m);
   if (rc) {
-    snprintf(err, errlen, "%s", bg_model_errmsg(m));
+    const char *msg = bg_model_errmsg(m);
+    if (strncmp(msg, "error: ", 7) == 0) msg += 7;   /* no location: the caller says "error:" */
+    snprintf(err, errlen, "%s", msg);
     bg_model_free(&m);
     return rc;
   }

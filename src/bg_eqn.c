@@ -355,18 +355,29 @@ static int port_of(const bg_bond *bd, int n) { return bd->tail == n ? bd->tail_p
 
 static bg_ex sgn(eqb *E, double s, bg_ex e) { return s > 0 ? e : bg_dag_neg(E->d, e); }
 
+/* A law or matrix entry that folds to an infinite or NaN constant (m = 1/0) is refused. */
+static bg_ex finite_or_fail(eqb *E, bg_ex e, const conv_ctx *cx, const bg_loc *loc) {
+  double v;
+  if (e != BG_EX_NONE && bg_dag_is_const(E->d, e, &v) && !isfinite(v)) {
+    fail(E, BG_EVALUE, loc, "%s is not a finite number%s", what_of(E, cx), "");
+    return BG_EX_NONE;
+  }
+  return e;
+}
+
 static bg_ex law_ex(eqb *E, int n, char var, bg_ex var_ex) {
   bg_node_t *nd = &E->m->nodes[n];
   conv_ctx cx = {var, var_ex, MODE_SIGNAL, NULL, n, "law"};
   if (var) return conv(E, nd->law_ax, nd->scope, &cx);
-  if (E->modulus[n] == BG_EX_NONE) E->modulus[n] = conv(E, nd->law_ax, nd->scope, &cx);
+  if (E->modulus[n] == BG_EX_NONE)
+    E->modulus[n] = finite_or_fail(E, conv(E, nd->law_ax, nd->scope, &cx), &cx, &nd->law_ax->loc);
   return E->modulus[n];
 }
 
 static bg_ex matrix_entry(eqb *E, int n, int i, int j) {
   bg_node_t *nd = &E->m->nodes[n];
   conv_ctx cx = {0, BG_EX_NONE, MODE_SIGNAL, NULL, n, "matrix"};
-  return conv(E, nd->matrix[i * nd->n + j], nd->scope, &cx);
+  return finite_or_fail(E, conv(E, nd->matrix[i * nd->n + j], nd->scope, &cx), &cx, &nd->matrix[i * nd->n + j]->loc);
 }
 
 /* Symbolic solve of A x = b (n x n, row-major DAG entries) by Gaussian elimination; x into b. */

@@ -9,8 +9,10 @@
 ** Parameters and inputs a subsystem uses without declaring are found by climbing to the
 ** instantiating scopes (dynamic scope), so one set of top-level parameters serves a vehicle.
 */
+#define _XOPEN_SOURCE 700   /* realpath */
 #include "bg_int.h"
 
+#include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -239,6 +241,11 @@ static int import_one(bg_model *m, bg_source *from, bg_stmt *st) {
   if (from->dir[0] && st->name[0] != '/') snprintf(path, sizeof path, "%s/%s", from->dir, st->name);
   else snprintf(path, sizeof path, "%s", st->name);
   if (find_source(m, path)) return 0;
+  /* the same file under another spelling ("t.bg", "./t.bg"): already loaded */
+  char want[PATH_MAX], have[PATH_MAX];
+  if (realpath(path, want))
+    for (bg_source *s = m->sources; s; s = s->next)
+      if (s->dir[0] && realpath(s->name, have) && strcmp(want, have) == 0) return 0;
   char *text;
   if (access(path, F_OK) != 0)
     return bg_error(m, BG_EIO, &st->name_loc, "cannot import \"%s\": no such file or registered model", st->name);

@@ -197,6 +197,10 @@ static int cmd_simulate(bg_model *m, const opts *o) {
     return 2;
   }
   int nx = bg_model_nstates(m), ny = bg_model_noutputs(m);
+  if (!isnan(o->dt_out) && !(o->dt_out > 0)) {
+    fprintf(stderr, "bg: error: --dt-out must be positive (got %g)\n", o->dt_out);
+    return 2;
+  }
   double dt = isnan(o->dt_out) ? o->t_end / 1000 : o->dt_out;
   double *x = calloc((size_t)nx + 1, sizeof(double));
   if (!x) return 1;
