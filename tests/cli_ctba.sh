@@ -57,8 +57,13 @@ check "graph --out" '[ $? -eq 0 ] && ls "$T/graph"/*.dot >/dev/null 2>&1'
 # ---- kc, step steer ----
 "$CTBA" kc --json --out "$T/kc" >"$T/kc.json" 2>"$T/err"
 check "kc --json" '[ $? -eq 0 ] && jq_py "$T/kc.json" "\"bump\" in json.dumps(d) and \"roll\" in json.dumps(d)"'
+# signs a chassis engineer expects of a twist beam: roll understeer (bumped wheel toes in),
+# lateral-force oversteer, brake toe-out, positive wheel rate
+check "kc signs" 'jq_py "$T/kc.json" "d[\"roll\"][\"roll_steer_deg_per_deg\"] > 0 and d[\"lateral\"][\"compliance_steer_deg_per_kN\"] < 0 and d[\"brake_left\"][\"compliance_steer_deg_per_kN\"][\"left\"] < 0 and d[\"bump\"][\"wheel_rate_N_per_mm\"] > 0"'
 "$CTBA" step-steer --json --out "$T/step" >"$T/step.json" 2>"$T/err"
 check "step-steer --json" '[ $? -eq 0 ] && jq_py "$T/step.json" "\"yaw_rate_gain_1_s\" in d[\"metrics\"]"'
+# a left steer turns left: positive yaw rate and lateral acceleration, a_y = U r at steady state
+check "step-steer signs" 'jq_py "$T/step.json" "d[\"metrics\"][\"yaw_rate_ss_deg_s\"] > 0 and d[\"metrics\"][\"lat_accel_ss_m_s2\"] > 0 and abs(d[\"metrics\"][\"lat_accel_ss_m_s2\"] - 65/3.6*d[\"metrics\"][\"yaw_rate_ss_deg_s\"]*3.141592653589793/180) < 0.02*d[\"metrics\"][\"lat_accel_ss_m_s2\"]"'
 
 # ---- report ----
 "$CTBA" report --out "$T/rep" --quiet >"$T/rep.txt" 2>"$T/err"

@@ -179,9 +179,9 @@ static void test_bump_closed_form(void **state) {
   ctba_ctx_free(&ctx);
 }
 
-/* Roll stiffness, roll steer, roll camber at small amplitude (range_scale 0.01: +-0.03 deg,
-** swing ~0.2 mm, where the arm-angle nonlinearity theta = theta_0 + q_s/L_T changes the
-** answer by < 1e-5): rel. 1e-5. */
+/* Roll stiffness, roll steer, roll camber at small amplitude (range_scale 0.01: +-0.03 deg).
+** The rig is linear (swing = 0), so the fit equals the closed form up to the equilibrium
+** solver's tolerance and round-off; rel. 1e-5 leaves room for the fit over 50 steps. */
 static void test_roll_closed_form(void **state) {
   (void)state;
   ctba_ctx ctx = make_ctx(NULL);

@@ -272,6 +272,51 @@ static void test_quarter_car_modes(void **st) {
   bg_model_free(&m);
 }
 
+/* ---- independent solutions: classical RK4 on hand-written equations ------------------ */
+
+typedef void (*hand_rhs)(double t, const double *x, double *dx, void *ud);
+
+static void rk4(hand_rhs f, void *ud, int n, double *x, double t_end, int steps) {
+  double k1[64], k2[64], k3[64], k4[64], y[64], h = t_end / steps;
+  for (int s = 0; s < steps; s++) {
+    double t = s * h;
+    f(t, x, k1, ud);
+    for (int i = 0; i < n; i++) y[i] = x[i] + 0.5 * h * k1[i];
+    f(t + 0.5 * h, y, k2, ud);
+    for (int i = 0; i < n; i++) y[i] = x[i] + 0.5 * h * k2[i];
+    f(t + 0.5 * h, y, k3, ud);
+    for (int i = 0; i < n; i++) y[i] = x[i] + h * k3[i];
+    f(t + h, y, k4, ud);
+    for (int i = 0; i < n; i++) x[i] += h / 6 * (k1[i] + 2 * k2[i] + 2 * k3[i] + k4[i]);
+  }
+}
+
+static void qc_hand_rhs(const double P[5], double vr, double qt, double pu, double qs, double ps,
+                        double out[4], double scale[4]);
+
+/* Case 4 with its road bump, x = (q_t, p_u, q_s, p_s). */
+static void qc_rk4_rhs(double t, const double *x, double *dx, void *ud) {
+  (void)ud;
+  const double P[5] = {250, 35, 16000, 1000, 160000};
+  double sc[4], a = (t - 0.5) / 0.05;
+  qc_hand_rhs(P, 0.1 * exp(-a * a), x[0], x[1], x[2], x[3], dx, sc);
+}
+
+/* Case 5, N = 17, k = m = F = 1, b = 0.1, x = (p_1, q_1, p_2, q_2, ...). */
+static void chain_rk4_rhs(double t, const double *x, double *dx, void *ud) {
+  (void)t, (void)ud;
+  enum { N = 17 };
+  double v[N + 1], F[N + 2];
+  v[0] = 0;
+  for (int i = 1; i <= N; i++) v[i] = x[2 * (i - 1)];
+  for (int i = 1; i <= N; i++) F[i] = x[2 * (i - 1) + 1] + 0.1 * (v[i] - v[i - 1]);
+  F[N + 1] = 1;   /* the applied force on the last mass */
+  for (int i = 1; i <= N; i++) {
+    dx[2 * (i - 1)] = -F[i] + F[i + 1];
+    dx[2 * (i - 1) + 1] = v[i] - v[i - 1];
+  }
+}
+
 static void test_quarter_car_response(void **st) {
   (void)st;
   bg_model *m = load(EX("quarter_car.bg"));
@@ -285,13 +330,15 @@ static void test_quarter_car_response(void **st) {
   near("p_u(2)", x[q.pu], -7.58163598e-3, 3e-8 * 7.58163598e-3);
   near("q_s(2)", x[q.qs], 2.85639731e-4, 3e-8 * 2.85639731e-4);
   near("p_s(2)", x[q.ps], -1.07445450, 3e-8 * 1.07445450);
-  /* A second, independent solution: classical RK4 with fixed steps h = 1e-4 and 5e-5 (the two
-  ** agree to 12 digits), which sides with this engine against the reference's 9th digit.
-  ** Agreement to 1e-9 relative. */
-  near("q_t(2) vs RK4", x[q.qt], 5.494289920812e-05, 1e-9 * 5.494289920812e-05);
-  near("p_u(2) vs RK4", x[q.pu], -7.581635898159e-03, 1e-9 * 7.581635898159e-03);
-  near("q_s(2) vs RK4", x[q.qs], 2.856397345743e-04, 1e-9 * 2.856397345743e-04);
-  near("p_s(2) vs RK4", x[q.ps], -1.074454498728, 1e-9 * 1.074454498728);
+  /* A second, independent solution: classical RK4 with a fixed step on the hand-derived
+  ** equations of case 4 (written in this file, not by the engine); h = 5e-5 puts its own error
+  ** far below 1e-10 relative (halving h changes the 12th digit), so agreement is asked to 1e-9. */
+  double r[4] = {0, 0, 0, 0};
+  rk4(qc_rk4_rhs, NULL, 4, r, 2.0, 40000);
+  near("q_t(2) vs RK4", x[q.qt], r[0], 1e-9 * fabs(r[0]));
+  near("p_u(2) vs RK4", x[q.pu], r[1], 1e-9 * fabs(r[1]));
+  near("q_s(2) vs RK4", x[q.qs], r[2], 1e-9 * fabs(r[2]));
+  near("p_s(2) vs RK4", x[q.ps], r[3], 1e-9 * fabs(r[3]));
   bg_model_free(&m);
 }
 
@@ -438,11 +485,12 @@ static void test_chain17(void **st) {
   near("q_spring1(20)", x[state(m, "q_spring1")], 1.929639, 1e-6);
   near("p_mass2(20)", x[state(m, "p_mass2")], 0.480850, 1e-6);
   near("q_spring2(20)", x[state(m, "q_spring2")], 1.710837, 1e-6);
-  /* Independent fixed-step RK4 (h = 2e-3 and 1e-3 agree to 12 decimals): 1e-8 absolute. */
-  near("p_mass1(20) vs RK4", x[state(m, "p_mass1")], 0.264594132346, 1e-8);
-  near("q_spring1(20) vs RK4", x[state(m, "q_spring1")], 1.929639166935, 1e-8);
-  near("p_mass2(20) vs RK4", x[state(m, "p_mass2")], 0.480849795462, 1e-8);
-  near("q_spring2(20) vs RK4", x[state(m, "q_spring2")], 1.710836994975, 1e-8);
+  /* Independent fixed-step RK4 on the hand-written chain equations of case 5 (h = 1e-3; its
+  ** error is below 1e-11 there): 1e-8 absolute. */
+  double r[34] = {0};
+  rk4(chain_rk4_rhs, NULL, 34, r, 20.0, 20000);
+  const char *names[4] = {"p_mass1", "q_spring1", "p_mass2", "q_spring2"};
+  for (int k = 0; k < 4; k++) near(names[k], x[state(m, names[k])], r[k], 1e-8);
   /* Static check: at equilibrium every spring carries F, so q_i = F/k = 1 and p_i = 0. */
   assert_int_equal(bg_model_equilibrium(m, 0.0, x), BG_OK);
   for (int i = 1; i <= 17; i++) {
