@@ -1032,6 +1032,10 @@ static int scn_input_line(ctba_scenario *s, const scn_loc *L, scn_tok *tk, int n
     const scn_tok *ut = i < nt && is_unit_word(tk[i].text) ? &tk[i++] : NULL;
     int rc = scn_quantity(L, val, ut, is_steer ? "rad" : "N m", is_steer ? "steer angle" : "torque", &t.amp);
     if (rc) return rc;
+    /* the tyres are linear in slip angle: a road-wheel angle beyond 30 deg is outside the model */
+    if (is_steer && fabs(t.amp) > 30 / DEG)
+      return scn_error(L, val->col, BG_EVALUE, "steer angle %.4g deg is outside the linear tyre model (|steer| <= 30 deg)",
+                       t.amp * DEG);
     for (; i < nt; i++) {
       if (is_key(&tk[i], "at")) {
         if ((rc = scn_quantity(L, &tk[i], NULL, "s", "at", &t.at))) return rc;
@@ -1276,6 +1280,27 @@ static void json_extremes(ctba_json *j, const ctba_table *t) {
   ctba_json_end_object(j);
 }
 
+/* The linear tyre springs also pull: a normal load below zero means the wheel has lifted off and
+** the results past that instant are outside the model.  Say so on stderr (the run still writes). */
+static void warn_liftoff(const ctba_table *t) {
+  static const char *cols[] = {"N_fl", "N_fr", "N_rl", "N_rr"};
+  int it = ctba_table_find(t, "t");
+  size_t n = ctba_table_nrows(t);
+  for (int k = 0; k < 4; k++) {
+    int c = ctba_table_find(t, cols[k]);
+    if (c < 0 || it < 0) continue;
+    const double *v = ctba_table_column(t, (size_t)c), *tt = ctba_table_column(t, (size_t)it);
+    for (size_t i = 0; i < n; i++)
+      if (v[i] < 0) {
+        fprintf(stderr,
+                "ctba: warning: tyre normal load %s is negative from t = %.3f s: the wheel lifts off, which the "
+                "linear tyre model does not represent; results after that are not physical\n",
+                cols[k], tt[i]);
+        break;
+      }
+  }
+}
+
 int ctba_cmd_simulate(ctba_ctx *ctx, int argc, char **argv) {
   if (argc != 1) {
     fprintf(stderr, "ctba: error: usage: ctba simulate SCENARIO [--out DIR] [--json]\n");
@@ -1294,6 +1319,7 @@ int ctba_cmd_simulate(ctba_ctx *ctx, int argc, char **argv) {
     ctba_scenario_free(&s);
     return 1;
   }
+  warn_liftoff(t);
   const char *base = strrchr(argv[0], '/') ? strrchr(argv[0], '/') + 1 : argv[0];
   char stem[256];
   snprintf(stem, sizeof stem, "%s", base);
