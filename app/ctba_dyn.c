@@ -816,7 +816,7 @@ static int scn_quantity(const scn_loc *L, const scn_tok *tok, const scn_tok *uni
   char *end;
   errno = 0;
   double x = strtod(s, &end);
-  if (end == s || errno || !isfinite(x))
+  if (end == s || errno || !isfinite(x) || memchr(s, 'x', (size_t)(end - s)) || memchr(s, 'X', (size_t)(end - s)))
     return scn_error(L, tok->col + (int)(s - tok->text), BG_ESYNTAX, "%s: expected a number near '%s'", what, s);
   const char *unit = *end ? end : unit_tok ? unit_tok->text : NULL;
   if (!unit || !*unit) {
@@ -898,7 +898,8 @@ static int scn_read_csv(ctba_scenario *s, const scn_loc *L, const scn_tok *tok, 
     p = end;
     while (isspace((unsigned char)*p) || *p == ',' || *p == ';') p++;
     double vv = strtod(p, &end);
-    if (end == p || !isfinite(tv) || !isfinite(vv)) {
+    if (end == p || !isfinite(tv) || !isfinite(vv) || memchr(line, 'x', (size_t)(end - line)) ||
+        memchr(line, 'X', (size_t)(end - line))) {   /* decimal numbers only, no hex */
       rc = set_err(L->err, L->errlen, BG_ESYNTAX, "%s:%d:%d: error: expected a value after the time", path, ln,
                    (int)(p - line) + 1);
       break;

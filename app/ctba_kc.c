@@ -652,7 +652,7 @@ static int meas_read(const char *path, const ctba_kc_result *res, int nres, kc_m
       char *ep;
       errno = 0;
       double v = strtod(cell, &ep);
-      if (ep == cell || *ep || !isfinite(v) || errno == ERANGE)
+      if (ep == cell || *ep || !isfinite(v) || errno == ERANGE || strpbrk(cell, "xX"))   /* decimal only */
         MERR(beg[k] - line + 1, "column '%s': '%s' is not a finite number", meas_cols[k], cell);
       row[k - 1] = v;
     }
