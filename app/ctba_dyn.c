@@ -729,6 +729,11 @@ int ctba_cmd_step_steer(ctba_ctx *ctx, int argc, char **argv) {
     ctba_json_number(j, o.ramp_s);
     ctba_json_key(j, "out_dir");
     ctba_json_string(j, dir);
+    /* the ISO 7401 metrics at the top level as well as under "metrics" (with the run's details) */
+    for (int k = 0; k < r.nmetrics; k++) {
+      ctba_json_key(j, r.metrics[k].name);
+      ctba_json_number(j, r.metrics[k].value);
+    }
   }
   int rc = ctba_step_write(&r, dir, j, err, sizeof err);
   if (rc) {
