@@ -136,6 +136,41 @@ static roll_cf cf_roll(const geom *g) {
   return r;
 }
 
+/* Equal lateral forces F (+y) at both contact patches, body clamped, vertical pad forces held.
+** Lever arms (ctba_rear.bg, contact-patch junction cy: v_y = ... + R_wh w_xa - L_T w_za): F puts
+** R_wh F on the arm about x and -L_T F about z; it has no lever about y and meets no other
+** element (F_x = 0, wheel spin free against the lock, wheel-centre vertical force unchanged).
+** By mirror symmetry the response is q_tx_l = q_tx_r = P, q_tz_l = q_tz_r = S and an
+** antisymmetric swing q_s_l = -q_s_r = A, which no force drives (the wheel centre is free
+** vertically) but which the beam ties to P and S: the primary ports are (c A, -c A, P, P), the
+** secondary ones (c theta_0 A, -c theta_0 A, S, S), c = L_1/L_T.  With the beam ends free
+** fore-aft (A unresisted) both fields would move rigidly (their null spaces) and add nothing;
+** held at A = 0 they would add 6 EI/L each.  The energy of the 4x4 fields, the springs, the
+** torsion k_trb (q_trb = -2A/L_T) and the bushings, halved (per side), is
+**   a A^2 + g P^2 + h S^2 + 2 beta A P + 2 delta A S,
+**   a = k_sr + 2 k_trb/L_T^2 + 2 c^2 12EI_p/L^3 + 2 c^2 theta_0^2 12EI_s/L^3,
+**   g = 6EI_p/L + k_tx, h = 6EI_s/L + k_ty, beta = -2 c 6EI_p/L^2, delta = 2 c theta_0 6EI_s/L^2,
+** and the work per side is F (R_wh P - L_T S).  Stationarity: a A + beta P + delta S = 0,
+** beta A + g P = R_wh F, delta A + h S = -L_T F.  Eliminating the unloaded A leaves the
+** bushings in parallel with the fields' effective rotational stiffnesses (g - beta^2/a - k_tx,
+** h - delta^2/a - k_ty) and a camber-toe coupling x = -beta delta/a through the swing, which
+** is kept (it changes P by about 10 % with the defaults, so it cannot be neglected). */
+typedef struct {
+  double camber, toe;   /* P/F, S/F [rad/N] */
+} lateral_cf;
+
+static lateral_cf cf_lateral(const geom *g, double R_wh) {
+  double L = g->L_b, c = g->L_1 / g->L_T, th = g->theta_0;
+  double a = g->k_sr + 2 * g->k_trb / (g->L_T * g->L_T) + 2 * c * c * 12 * g->EI_p / (L * L * L) +
+             2 * c * c * th * th * 12 * g->EI_s / (L * L * L);
+  double gP = 6 * g->EI_p / L + g->k_tx, hS = 6 * g->EI_s / L + g->k_ty;
+  double beta = -2 * c * 6 * g->EI_p / (L * L), delta = 2 * c * th * 6 * g->EI_s / (L * L);
+  double g2 = gP - beta * beta / a, h2 = hS - delta * delta / a, x = -beta * delta / a;
+  double det = g2 * h2 - x * x;
+  lateral_cf r = {(R_wh * h2 + x * g->L_T) / det, (-g->L_T * g2 - x * R_wh) / det};
+  return r;
+}
+
 /* ---- tests ------------------------------------------------------------------------------- */
 
 static void test_names(void **state) {
@@ -217,6 +252,45 @@ static void test_roll_closed_form(void **state) {
   assert_rel(M(&r, "roll_camber_deg_per_deg"), 1.0, 1e-6, "roll camber, limit (trailing arm)");
   ctba_kc_result_free(&r);
   ctba_ctx_free(&ctx);
+}
+
+/* Lateral-force compliance steer and camber (cf_lateral).  The rig is linear (swing = 0) and
+** the closed form is exact, so only the equilibrium solver (residual ~1e-9 on forces ~1e3 N)
+** and the round-off of the least-squares fit separate them: rel. 1e-6.  Metrics are per kN at
+** each wheel: steer = S, camber = P; lateral stiffness = 2F / mean wc_y, wc_y = -L_T S.
+** Checked for the defaults, for a variant with every term changed (theta_0, EI_p != EI_s,
+** bushings, R_wh), and in the limit without beam bending, where P = R_wh F / k_tx and
+** S = -L_T F / k_ty. */
+static void check_lateral(const char *const *sets, int limit) {
+  ctba_ctx ctx = make_ctx(sets);
+  geom g = geom_of(&ctx);
+  double R_wh = P(&ctx, "R_wh");
+  lateral_cf cf = cf_lateral(&g, R_wh);
+  if (limit) {
+    assert_rel(cf.camber, R_wh / g.k_tx, 1e-9, "closed form, camber limit");
+    assert_rel(cf.toe, -g.L_T / g.k_ty, 1e-9, "closed form, toe limit");
+  }
+  ctba_kc_result r;
+  char err[1024];
+  int rc = ctba_kc_run(&ctx, CTBA_KC_LATERAL, 20, &r, err, sizeof err);
+  if (rc) fprintf(stderr, "%s\n", err);
+  assert_int_equal(rc, 0);
+  assert_rel(M(&r, "compliance_steer_deg_per_kN"), cf.toe * 1e3 * DEG, 1e-6, "compliance steer");
+  assert_rel(M(&r, "camber_compliance_deg_per_kN"), cf.camber * 1e3 * DEG, 1e-6, "camber compliance");
+  assert_rel(M(&r, "lateral_stiffness_N_per_mm"), 2 / (-g.L_T * cf.toe) * 1e-3, 1e-6,
+             "lateral stiffness");
+  ctba_kc_result_free(&r);
+  ctba_ctx_free(&ctx);
+}
+
+static void test_lateral_closed_form(void **state) {
+  (void)state;
+  check_lateral(NULL, 0);
+  const char *variant[] = {"theta_0=12deg", "EI_p=5e4", "EI_s=2.5e4", "k_tx=7e4", "k_ty=1.2e5",
+                           "R_wh=0.32", "k_trb=1500", NULL};
+  check_lateral(variant, 0);
+  const char *limit[] = {"EI_p=1e-6", "EI_s=1e-6", NULL};
+  check_lateral(limit, 1);
 }
 
 /* Lateral and brake steer with rigid bushings and beam (1e8 N m/rad and N m^2, 400x - 2600x
@@ -487,6 +561,7 @@ int main(void) {
       cmocka_unit_test(test_names),
       cmocka_unit_test(test_bump_closed_form),
       cmocka_unit_test(test_roll_closed_form),
+      cmocka_unit_test(test_lateral_closed_form),
       cmocka_unit_test(test_rigid_no_compliance_steer),
       cmocka_unit_test(test_linearity),
       cmocka_unit_test(test_brake_mirror),

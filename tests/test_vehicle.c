@@ -228,12 +228,81 @@ static const ctba_mode *find_mode(const ctba_mode *md, int n, const char *prefix
   return best;
 }
 
+/* Roll of the body on the two axles, by hand from the model's elements (docs/model.md,
+** docs/kc.md), with the body roll phi measured to the ground.
+** Stiffness: each axle in series with its tyres (k_t at the wheel's track, 2 k_t w^2; the
+** pad/tyre force is the wheel-centre force, so the series connection is exact in statics):
+**   front: springs 2 k_sf t_f^2 + bar k_trbf (N m per rad of relative roll);
+**   rear: 2 k_a w2^2 of the rig's closed form (tests/test_kc.c, cf_roll; docs/kc.md "Roll"):
+**     springs, torsion, primary bending of the L_0-offset beam, secondary bending through the
+**     beam-end fore-aft motion theta_0, bushings k_tx / k_ty, the arm camber rotation P
+**     eliminated.  The vehicle's MTFs theta_0 + q_s/L_T linearise to theta_0 at the design
+**     state, which is what the rig uses.
+** Gravity and the preloads are fixed in body axes in this model (no orientation states), so
+** there is no pendulum term m g h phi.
+** Inertia (roll axis): at low speed (here 1 km/h; the tyre laws divide by max(|U|, 1) = 1 m/s)
+** the tyres are lateral dampers of C_alpha N s/m each, far stiffer than the body's inertia
+** at the roll frequency (m_t omega / sum c ~ 0.06), so the contact patches are pinned
+** laterally.  Front patch (v_yf = V + a wz + H wx, H = h_g + R_wh): the front roll centre is
+** at the ground.  Rear patch (v_y = V - (b + L_T) wz + H wx + R_wh q_tx' - L_T q_tz', the arm
+** rotates relative to the body in roll): with q_tx = kx phi, q_tz = kz phi (the rig's roll
+** camber and roll steer, scaled by the axle's share of the rear roll, K_tr/(K_ra + K_tr)) the
+** body yaws, wz = eps wx with eps = (R_wh kx - L_T kz)/(a + b + L_T), and the CG moves
+** laterally by V = -(H + a eps) wx (m_t there, the unsprung masses lumped in it).  Kinetic
+** energy per wx^2/2:
+**   J = J_x + m_t (H + a eps)^2 + J_z eps^2 + unsprung vertical 2 m_us ((t_f r_f)^2 + (w2 r_r)^2)
+**       (r = the tyres' share of the roll) + arms 2 J_wd ((1 + kx)^2 + (eps + kz)^2).
+** With the roll centres at the ground and no eps (or J_x alone, the former closed form) the
+** frequency would be 3 % low (or 37 % high).  Undamped frequency f = sqrt(K/J)/(2 pi) against
+** |lambda|/(2 pi) of the model.  Neglected, each bounded: the rear lateral compliance
+** (camber and toe under the pinning force; it gives the 9 Hz lateral/yaw mode, so about
+** (1.56/9.1)^2 x 0.2 of the inertia, 0.3 % in f), the finite tyre damping ((m_t omega / c)^2
+** ~ 0.4 % of the inertia, 0.2 %), the non-proportional suspension damping (zeta 0.15 of the
+** roll mode against the lateral damping: up to 0.5 % in |lambda|), the dynamic (not static)
+** deflection of the wheel-hop masses ((1.6/12.6)^2 of their 0.3 % share) and the wheel spin
+** (0.02 %): together 1.1 %, so rel. 1.5 %.
+** At 65 km/h the tyre damping C_alpha/U is finite and the roll mode couples with yaw and
+** sideslip; its frequency lies between the pinned one above and that of a body without
+** lateral forces (V = 0: roll about the CG, J = J_x + the unsprung and arm terms). */
+typedef struct {
+  double f_pinned, f_free;   /* Hz */
+} roll_freq_cf;
+
+static roll_freq_cf cf_roll_frequency(void) {
+  double kt = P(CTBA_P_K_T), ksf = P(CTBA_P_K_SF), ksr = P(CTBA_P_K_SR), tf = P(CTBA_P_T_F);
+  double w2 = P(CTBA_P_W2), LT = P(CTBA_P_L_T), L1 = P(CTBA_P_L_1), L0 = P(CTBA_P_L_0);
+  double L = P(CTBA_P_L_B), EIp = P(CTBA_P_EI_P), EIs = P(CTBA_P_EI_S), ktx = P(CTBA_P_K_TX);
+  double kty = P(CTBA_P_K_TY), ktrb = P(CTBA_P_K_TRB), th = P(CTBA_P_THETA_0);
+  double Rw = P(CTBA_P_R_WH), H = P(CTBA_P_H_G) + Rw, a = P(CTBA_P_A), b = P(CTBA_P_B);
+  double mt = P(CTBA_P_M_T), mus = P(CTBA_P_M_US), Jwd = P(CTBA_P_J_WD);
+  /* rear axle at the wheel centres (docs/kc.md, "Closed forms", Roll) */
+  double c = L1 / LT, ks2 = 6 * EIs / (L * L), ks34 = 6 * EIs / L + kty;
+  double kxx = 2 * 12 * EIs / (L * L * L) - 4 * ks2 * ks2 / ks34;
+  double alpha = ksr + 2 * ktrb / (LT * LT) + 2 * c * c * 12 * EIp / (L * L * L) + kxx * c * c * th * th;
+  double beta = -2 * c * 6 * EIp / (L * L), gamma = 6 * EIp / L + ktx;
+  double D = alpha * L0 * L0 - 2 * beta * L0 + gamma;
+  double ka = alpha - (beta - alpha * L0) * (beta - alpha * L0) / D;
+  double dP_dZ = -(beta - alpha * L0) / D, dA_dZ = 1 - L0 * dP_dZ, toe_per_A = -2 * ks2 * c * th / ks34;
+  double Kra = 2 * ka * w2 * w2, Ktr = 2 * kt * w2 * w2;
+  double Kfa = 2 * ksf * tf * tf + P(CTBA_P_K_TRBF), Ktf = 2 * kt * tf * tf;
+  double K = Kfa * Ktf / (Kfa + Ktf) + Kra * Ktr / (Kra + Ktr);
+  /* arm rotations per body roll to the ground; left wheel travel Z = -w2 phi_wc */
+  double s_r = Ktr / (Kra + Ktr);   /* phi_wc / phi, rear */
+  double kx = -dP_dZ * w2 * s_r, kz = -toe_per_A * dA_dZ * w2 * s_r;
+  double eps = (Rw * kx - LT * kz) / (a + b + LT);
+  double r_f = Kfa / (Kfa + Ktf), r_r = 1 - s_r;
+  double J_us = 2 * mus * (tf * r_f * tf * r_f + w2 * r_r * w2 * r_r);
+  double J_p = P(CTBA_P_J_X) + mt * (H + a * eps) * (H + a * eps) + P(CTBA_P_J_Z) * eps * eps + J_us +
+               2 * Jwd * ((1 + kx) * (1 + kx) + (eps + kz) * (eps + kz));
+  double J_f = P(CTBA_P_J_X) + J_us + 2 * Jwd * (1 + kx) * (1 + kx);
+  roll_freq_cf r = {sqrt(K / J_p) / (2 * PI), sqrt(K / J_f) / (2 * PI)};
+  return r;
+}
+
 /* Closed forms for the undamped natural frequencies (f_n = |lambda|/2 pi compares with them):
 **   bounce: sqrt(4 k_ride / m_s), k_ride = k_s k_t/(k_s + k_t) per corner (spring in series
 **     with the tyre; the unsprung masses are neglected and there is no pitch: 5 %);
-**   roll: sqrt(K_roll / J_x), springs 2 k_s w^2, bars k_trbf and k_trb (2 w2/L_T)^2, each axle
-**     in series with the tyres 2 k_t w2^2 (roll-axis height, lateral coupling and the arm line
-**     L_0 inboard of the wheel are neglected: 15 %);
+**   roll: cf_roll_frequency above (1.5 % at 1 km/h; between its two limits at 65 km/h);
 **   wheel hop (in phase, lowest of each axle): sqrt((k_s + k_t)/m_us) with the body fixed (the
 **     body moves a little and the dampers shift |lambda| slightly: 5 %). */
 static void test_modes_closed_form(void **state) {
@@ -242,24 +311,30 @@ static void test_modes_closed_form(void **state) {
   char err[1024];
   assert_int_equal(ctba_modes_run(&ctx, 65, &md, &nm, err, sizeof err), 0);
   double ms = P(CTBA_P_M_S), mus = P(CTBA_P_M_US), kt = P(CTBA_P_K_T);
-  double ksf = P(CTBA_P_K_SF), ksr = P(CTBA_P_K_SR), tf = P(CTBA_P_T_F), w2 = P(CTBA_P_W2), LT = P(CTBA_P_L_T);
+  double ksf = P(CTBA_P_K_SF), ksr = P(CTBA_P_K_SR);
   double krf = ksf * kt / (ksf + kt), krr = ksr * kt / (ksr + kt);
   double f_bounce = sqrt((2 * krf + 2 * krr) / ms) / (2 * PI);
-  double Kf = 2 * ksf * tf * tf + P(CTBA_P_K_TRBF), Kr = 2 * ksr * w2 * w2 + P(CTBA_P_K_TRB) * pow(2 * w2 / LT, 2);
-  double Ktf = 2 * kt * tf * tf, Ktr = 2 * kt * w2 * w2;
-  double Kroll = Kf * Ktf / (Kf + Ktf) + Kr * Ktr / (Kr + Ktr);
-  double f_roll = sqrt(Kroll / P(CTBA_P_J_X)) / (2 * PI);
+  roll_freq_cf rf = cf_roll_frequency();
   double f_hop_f = sqrt((ksf + kt) / mus) / (2 * PI), f_hop_r = sqrt((ksr + kt) / mus) / (2 * PI);
   const ctba_mode *b = find_mode(md, nm, "body bounce"), *r = find_mode(md, nm, "roll");
   const ctba_mode *hf = find_mode(md, nm, "wheel hop front"), *hr = find_mode(md, nm, "wheel hop rear");
-  fprintf(stderr, "bounce %.3f Hz (closed form %.3f), roll %.3f (%.3f), hop front %.3f (%.3f), rear %.3f (%.3f)\n",
-          b->freq_hz, f_bounce, r->freq_hz, f_roll, hf->freq_hz, f_hop_f, hr->freq_hz, f_hop_r);
+  fprintf(stderr, "bounce %.3f Hz (closed form %.3f), roll %.3f (%.3f .. %.3f), hop front %.3f (%.3f), rear %.3f (%.3f)\n",
+          b->freq_hz, f_bounce, r->freq_hz, rf.f_pinned, rf.f_free, hf->freq_hz, f_hop_f, hr->freq_hz, f_hop_r);
   assert_true(fabs(b->freq_hz / f_bounce - 1) < 0.05);
-  assert_true(fabs(r->freq_hz / f_roll - 1) < 0.15);
+  assert_true(r->freq_hz > rf.f_pinned * (1 - 0.015) && r->freq_hz < rf.f_free);
   assert_true(fabs(hf->freq_hz / f_hop_f - 1) < 0.05);
   assert_true(fabs(hr->freq_hz / f_hop_r - 1) < 0.05);
   /* every mode of a passive, damped vehicle at speed decays or is static */
   for (int k = 0; k < nm; k++) assert_true(md[k].re < 1e-6);
+  bg_free(md);
+
+  /* the roll mode at 1 km/h: contact patches pinned laterally */
+  assert_int_equal(ctba_modes_run(&ctx, 1, &md, &nm, err, sizeof err), 0);
+  r = find_mode(md, nm, "roll");
+  double f_n = sqrt(r->re * r->re + r->im * r->im) / (2 * PI);
+  fprintf(stderr, "roll at 1 km/h %.5f Hz, closed form %.5f Hz (%+.3f %%)\n", f_n, rf.f_pinned,
+          100 * (f_n / rf.f_pinned - 1));
+  assert_true(fabs(f_n / rf.f_pinned - 1) < 0.015);
   bg_free(md);
 }
 
