@@ -19,6 +19,7 @@
 #include "bg_int.h"
 
 #include <math.h>
+#include <stdarg.h>
 #include <stdio.h>
 #include <string.h>
 
@@ -28,14 +29,29 @@ typedef struct {
   bg_ex *e_memo, *f_memo;
   char *e_busy, *f_busy;
   bg_ex *modulus;          /* per node: TF/GY modulus, linear law parameter */
+  int depth;               /* recursion depth of eff/flw along a causal path */
   int nz;
   int *zbond;              /* bond of unknown k */
   int *znode;              /* element of unknown k in derivative causality, -1 for a loop */
   int status;
 } eqb;
 
-static int fail(eqb *E, int status, const bg_loc *loc, const char *fmt, const char *a, const char *b) {
-  if (E->status == 0) E->status = bg_error(E->m, status, loc, fmt, a, b);
+static int fail(eqb *E, int status, const bg_loc *loc, const char *fmt, ...)
+#if defined(__GNUC__)
+    __attribute__((format(printf, 4, 5)))
+#endif
+    ;
+
+/* The first error of the build is kept (later ones are consequences). */
+static int fail(eqb *E, int status, const bg_loc *loc, const char *fmt, ...) {
+  if (E->status == 0) {
+    char msg[900];
+    va_list ap;
+    va_start(ap, fmt);
+    vsnprintf(msg, sizeof msg, fmt, ap);
+    va_end(ap);
+    E->status = bg_error(E->m, status, loc, "%s", msg);
+  }
   return E->status;
 }
 
@@ -112,7 +128,7 @@ static bg_ex conv_name(eqb *E, const bg_ax *a, bg_scope *s, const conv_ctx *cx) 
     switch (y->kind) {
       case BG_SYM_PARAM: return bg_dag_leaf(d, BG_OP_PARAM, y->index);
       case BG_SYM_INPUT:
-        if (cx->mode == MODE_PARAM) break;
+        if (cx->mode != MODE_SIGNAL) break;   /* an input's default may use only t and parameters */
         return bg_dag_leaf(d, BG_OP_INPUT, y->index);
       case BG_SYM_NODE: {
         if (cx->mode != MODE_SIGNAL) break;
@@ -120,7 +136,8 @@ static bg_ex conv_name(eqb *E, const bg_ax *a, bg_scope *s, const conv_ctx *cx) 
         if (nd->kind == BG_E_J1) return node_signal(E, y->index, 1, &a->loc, a->name);
         if (nd->kind == BG_E_J0) return node_signal(E, y->index, 0, &a->loc, a->name);
         if ((nd->kind == BG_E_I || nd->kind == BG_E_C) && nd->state0 >= 0) return bg_dag_leaf(d, BG_OP_STATE, nd->state0);
-        fail(E, BG_ENAME, &a->loc, "'%s' is a %s: write flow(%s) or effort(%s)", a->name, bg_ekind_synopsis(nd->kind));
+        fail(E, BG_ENAME, &a->loc, "'%s' is a %s: write flow(%s) or effort(%s)", a->name, bg_ekind_synopsis(nd->kind),
+             a->name, a->name);
         return BG_EX_NONE;
       }
       default: break;
@@ -451,8 +468,11 @@ static bg_ex time_derivative(eqb *E, bg_ex g) {
   for (int j = 0; j < m->nx; j++)
     if (bg_dag_depends(d, g, BG_OP_STATE, j)) r = bg_dag_add(d, r, bg_dag_mul(d, bg_dag_diff(d, g, BG_OP_STATE, j), m->xdot[j]));
   for (int i = 0; i < m->ninputs; i++)
-    if (bg_dag_depends(d, g, BG_OP_INPUT, i))
+    if (bg_dag_depends(d, g, BG_OP_INPUT, i)) {
+      /* the rate of the input's own expression: the input can no longer be replaced at run time */
+      m->inputs[i].rate_used = 1;
       r = bg_dag_add(d, r, bg_dag_mul(d, bg_dag_diff(d, g, BG_OP_INPUT, i), bg_dag_diff(d, m->uex[i], BG_OP_TIME, 0)));
+    }
   return r;
 }
 
@@ -622,6 +642,12 @@ static void loop_error(eqb *E, int b, const char *what) {
 
 static bg_ex eff(eqb *E, int b) {
   if (E->status) return BG_EX_NONE;
+  if (E->depth > 3000) {   /* keep within the C stack: a causal path through 3000 nodes */
+    bg_bond *bd = &E->m->bonds[b];
+    fail(E, BG_EMODEL, &bd->loc, "the causal path to the effort of bond %s -> %s passes more than 3000 bonds; split the "
+         "chain with storage elements", E->m->nodes[bd->tail].name, E->m->nodes[bd->head].name);
+    return BG_EX_NONE;
+  }
   if (E->e_memo[b] != BG_EX_NONE) return E->e_memo[b];
   if (E->e_busy[b]) {
     loop_error(E, b, "effort");
@@ -630,7 +656,9 @@ static bg_ex eff(eqb *E, int b) {
   E->e_busy[b] = 1;
   bg_bond *bd = &E->m->bonds[b];
   int n = bd->eside == BG_CAUSE_TAIL ? bd->tail : bd->head;
+  E->depth++;
   bg_ex r = effort_by(E, n, b);
+  E->depth--;
   E->e_busy[b] = 0;
   E->e_memo[b] = r;
   return r;
@@ -638,6 +666,12 @@ static bg_ex eff(eqb *E, int b) {
 
 static bg_ex flw(eqb *E, int b) {
   if (E->status) return BG_EX_NONE;
+  if (E->depth > 3000) {   /* keep within the C stack: a causal path through 3000 nodes */
+    bg_bond *bd = &E->m->bonds[b];
+    fail(E, BG_EMODEL, &bd->loc, "the causal path to the flow of bond %s -> %s passes more than 3000 bonds; split the "
+         "chain with storage elements", E->m->nodes[bd->tail].name, E->m->nodes[bd->head].name);
+    return BG_EX_NONE;
+  }
   if (E->f_memo[b] != BG_EX_NONE) return E->f_memo[b];
   if (E->f_busy[b]) {
     loop_error(E, b, "flow");
@@ -646,7 +680,9 @@ static bg_ex flw(eqb *E, int b) {
   E->f_busy[b] = 1;
   bg_bond *bd = &E->m->bonds[b];
   int n = bd->eside == BG_CAUSE_TAIL ? bd->head : bd->tail;
+  E->depth++;
   bg_ex r = flow_by(E, n, b);
+  E->depth--;
   E->f_busy[b] = 0;
   E->f_memo[b] = r;
   return r;
@@ -818,6 +854,12 @@ int bg_equations(bg_model *m) {
     goto done;
   }
   /* eliminate the algebraic unknowns: res(z) = A z + c = 0 */
+  if (E->nz > 256) {   /* the dense symbolic elimination grows as nz^3 */
+    rc = bg_error(m, BG_ELOOP, &m->bonds[E->zbond[0]].loc,
+                  "%d algebraic unknowns (loops and storage in derivative causality): more than the 256 the engine "
+                  "eliminates; add storage elements to break the loops", E->nz);
+    goto done;
+  }
   if (E->nz > 0) {
     int nz = E->nz;
     bg_ex *A = bg_malloc((size_t)nz * (size_t)nz * sizeof(bg_ex));

@@ -424,6 +424,12 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
     if (t->kind != BG_ST_USE) continue;
     bg_subsys *def = find_sub(m, t->target);
     if (!def) return bg_error(m, BG_ENAME, &t->target_loc, "unknown subsystem '%s' (define it or import its file)", t->target);
+    int depth = 0;
+    for (bg_scope *c = s; c; c = c->parent) depth++;
+    if (depth > 64)
+      return bg_error(m, BG_EMODEL, &t->target_loc, "subsystems nested more than 64 deep at instance '%s'", t->name);
+    if (m->nnodes > 5000000)
+      return bg_error(m, BG_EMODEL, &t->target_loc, "the model has more than 5 000 000 elements at instance '%s'", t->name);
     for (bg_scope *c = s; c; c = c->parent)
       if (c->def == def) return bg_error(m, BG_EMODEL, &t->target_loc, "subsystem '%s' instantiates itself", def->name);
     bg_scope *child = scope_new(m, s, t->name, def);

@@ -34,6 +34,7 @@ typedef enum { AX_NUM, AX_NAME, AX_CALL, AX_BIN, AX_NEG } bg_ax_kind;
 
 typedef struct bg_ax {
   bg_ax_kind kind;
+  int depth;             /* height of the tree, bounded by the parser */
   bg_loc loc;
   double num;            /* AX_NUM */
   char *name;            /* AX_NAME, AX_CALL (function name) */
@@ -184,6 +185,7 @@ typedef struct {
   double value;
   double (*fn)(double, void *);
   void *fn_ud;
+  int rate_used;        /* its time derivative entered a reduced storage element's equation */
 } bg_input;
 
 typedef struct {
@@ -250,6 +252,7 @@ struct bg_model {
   bg_output *outputs; int noutputs, capoutputs;
   bg_problem *problems; int nproblems, capproblems;
   int elaborated, causal_done, compiled;
+  int compile_status;        /* status of a failed bg_model_compile, returned again by later calls */
   /* states */
   int nx;
   char **xname;              /* "p_name" / "q_name" (fields: "q_name.k") */

@@ -206,10 +206,14 @@ static int hoist_roots(bg_model *m, const bg_ex *in, int n, bg_ex *out) {
     m->hoist_memo = memo;
     m->nhoist_memo = size;
   }
+  int nd0 = m->nderived;
   for (int i = 0; i < n; i++) out[i] = hoist(m, in[i]);
-  if (bg_dag_failed(m->dag)) return BG_ENOMEM;
-  double *pv = bg_realloc(m->pval, ((size_t)m->nparams + (size_t)m->nderived + 1) * sizeof *pv);
-  if (!pv) return BG_ENOMEM;
+  double *pv = bg_dag_failed(m->dag) ? NULL : bg_realloc(m->pval, ((size_t)m->nparams + (size_t)m->nderived + 1) * sizeof *pv);
+  if (!pv) {   /* pval keeps its size: forget the derived parameters it has no room for */
+    m->nderived = nd0;
+    for (int i = 0; i < m->nhoist_memo; i++) m->hoist_memo[i] = BG_EX_NONE;
+    return BG_ENOMEM;
+  }
   m->pval = pv;
   update_derived(m);
   return 0;
@@ -236,9 +240,20 @@ static bg_tape *tape_of(bg_model *m, const bg_ex *roots, int n) {
   return t;
 }
 
+static int compile_stages(bg_model *m);
+
+/* A failed compile leaves the stages half done; later calls return the same status and message
+** instead of building on them. */
 int bg_model_compile(bg_model *m) {
   if (!m) return BG_EARG;
   if (m->compiled) return 0;
+  if (m->compile_status) return m->compile_status;
+  int rc = compile_stages(m);
+  if (rc) m->compile_status = rc;
+  return rc;
+}
+
+static int compile_stages(bg_model *m) {
   if (!m->top) return bg_error(m, BG_ESTATE, NULL, "no model loaded");
   int rc;
   if (!m->elaborated && (rc = bg_elaborate(m))) return rc;
@@ -289,11 +304,21 @@ double bg_model_param_value(const bg_model *m, int i) {
 int bg_model_set_param(bg_model *m, int i, double value) {
   if (!m || i < 0 || i >= m->nparams) return BG_EARG;
   if (!isfinite(value)) return bg_error(m, BG_EVALUE, NULL, "parameter '%s' must be a finite number", m->params[i].name);
+  int was_over = m->params[i].overridden;
+  double was = m->params[i].value;
   m->params[i].overridden = 1;
   m->params[i].value = value;
   m->wcache_ok = 0;
   int rc = bg_params_evaluate(m);
-  if (!rc && m->pval) update_derived(m);
+  if (rc) {   /* refused (a dependent parameter became infinite, say): back to the previous values */
+    char msg[sizeof m->errmsg];
+    snprintf(msg, sizeof msg, "%s", m->errmsg);
+    m->params[i].overridden = was_over;
+    m->params[i].value = was;
+    bg_params_evaluate(m);
+    snprintf(m->errmsg, sizeof m->errmsg, "%s", msg);
+  }
+  if (m->pval) update_derived(m);
   return rc;
 }
 
@@ -319,14 +344,26 @@ int bg_model_input_index(const bg_model *m, const char *name) {
     if (strcmp(m->inputs[i].name, name) == 0) return i;
   return -1;
 }
+/* An input whose time derivative the equations use (a storage element reduced from derivative
+** causality) keeps its own expression: replacing it would leave a stale rate in the equations. */
+static int input_fixed(bg_model *m, int i) {
+  if (!m->inputs[i].rate_used) return 0;
+  return bg_error(m, BG_ESTATE, &m->inputs[i].loc,
+                  "input '%s' cannot be replaced: the equations use its time derivative (a storage element in "
+                  "derivative causality depends on it); change its expression in the model instead",
+                  m->inputs[i].name);
+}
+
 int bg_model_set_input_value(bg_model *m, int i, double value) {
   if (!m || i < 0 || i >= m->ninputs) return BG_EARG;
+  if (input_fixed(m, i)) return BG_ESTATE;
   m->inputs[i].mode = 1;
   m->inputs[i].value = value;
   return 0;
 }
 int bg_model_set_input_fn(bg_model *m, int i, double (*fn)(double, void *), void *ud) {
   if (!m || i < 0 || i >= m->ninputs) return BG_EARG;
+  if (fn && input_fixed(m, i)) return BG_ESTATE;
   m->inputs[i].mode = fn ? 2 : 0;
   m->inputs[i].fn = fn;
   m->inputs[i].fn_ud = ud;

@@ -13,6 +13,7 @@
 */
 #include "bg_lex.h"
 
+#include <errno.h>
 #include <stdarg.h>
 #include <stddef.h>
 #include <stdio.h>
@@ -25,7 +26,12 @@ typedef struct {
   bg_source *src;
   int status;
   bg_arena **ar;   /* arena of the statement list being parsed */
+  int nest;        /* depth of the expression rules' recursion */
 } bg_parser;
+
+/* Limits that keep every later recursion (conversion, evaluation) within the C stack. */
+#define BG_MAX_NEST 200      /* parentheses and unary signs */
+#define BG_MAX_DEPTH 2000    /* height of an expression tree (a sum of 2000 terms) */
 
 #define TOK (P->lx.tok)
 
@@ -159,6 +165,8 @@ static bg_ax *primary(bg_parser *P) {
     if (!e) return NULL;
     e->name = name;
     memcpy(e->args, args, (size_t)n * sizeof *args);
+    for (int i = 0; i < n; i++)
+      if (args[i]->depth + 1 > e->depth) e->depth = args[i]->depth + 1;
     return e;
   }
   if (is_op(P, '(')) {
@@ -179,11 +187,18 @@ static bg_ax *primary(bg_parser *P) {
 
 static bg_ax *binary(bg_parser *P, int op, bg_loc loc, bg_ax *a, bg_ax *b) {
   if (!a || !b) return NULL;
+  int depth = (a->depth > b->depth ? a->depth : b->depth) + 1;
+  if (depth > BG_MAX_DEPTH) {
+    perr(P, &loc, "expression too long: more than %d operations deep (split it with parameters or outputs)",
+         BG_MAX_DEPTH);
+    return NULL;
+  }
   bg_ax *e = ax_new(P, AX_BIN, loc, 2);
   if (!e) return NULL;
   e->op = op;
   e->args[0] = a;
   e->args[1] = b;
+  e->depth = depth;
   return e;
 }
 
@@ -201,7 +216,22 @@ static bg_ax *power(bg_parser *P) {
 }
 
 /* unary := ['-' | '+'] unary | power */
+static bg_ax *unary_rule(bg_parser *P);
+
+/* unary, with the recursion depth of the expression rules bounded (every cycle through
+** parentheses, calls and signs passes here) */
 static bg_ax *unary(bg_parser *P) {
+  if (++P->nest > BG_MAX_NEST) {
+    perr(P, &TOK.loc, "expression nested too deeply (more than %d levels of parentheses or signs)", BG_MAX_NEST);
+    P->nest--;
+    return NULL;
+  }
+  bg_ax *e = unary_rule(P);
+  P->nest--;
+  return e;
+}
+
+static bg_ax *unary_rule(bg_parser *P) {
   if (is_op(P, '-') || is_op(P, '+')) {
     int neg = TOK.op == '-';
     bg_loc loc = TOK.loc;
@@ -211,6 +241,7 @@ static bg_ax *unary(bg_parser *P) {
     bg_ax *e = ax_new(P, AX_NEG, loc, 1);
     if (!e) return NULL;
     e->args[0] = a;
+    e->depth = a->depth + 1;
     return e;
   }
   return power(P);
@@ -467,7 +498,13 @@ static int endpoint(bg_parser *P, bg_endpoint *ep) {
     for (char *c = dot + 1; *c; c++)
       if (*c < '0' || *c > '9') all = 0;
     if (all) {
-      ep->port = atoi(dot + 1);
+      errno = 0;
+      long pv = strtol(dot + 1, NULL, 10);
+      if (errno || pv > 100000) {
+        perr(P, &ep->loc, "port number %s of '%.*s' is out of range", dot + 1, (int)(dot - name), name);
+        return P->status;
+      }
+      ep->port = (int)pv;
       *dot = 0;
       if (ep->port <= 0) return perr(P, &ep->loc, "port numbers start at 1");
     }
@@ -654,6 +691,7 @@ static int statement(bg_parser *P, stmt_vec *sv, int in_sub) {
     return end_of_stmt(P);
   }
   if (word_is(P, "import")) {
+    if (in_sub) return perr(P, &TOK.loc, "'import' belongs at the top level of a file, not inside a subsystem");
     bg_stmt *s = push_stmt(P, sv);
     if (!s) return P->status;
     s->kind = BG_ST_IMPORT;
