@@ -34,6 +34,20 @@ typedef struct {
 } diag_case;
 
 static const diag_case cases[] = {
+    /* hardening: each of these once crashed or misbehaved */
+    {"sensing an element by its bare name", "SE src e = 1\nR res r = 2\nbond src -> res\noutput y = res\n",
+     BG_ENAME, {{4, 12}}, "flow(res)"},
+    {"input default using another input", "input b = 3\ninput a = 2*b\nSE s e = a\nI m m = 1\n1 j\n"
+     "bond s -> j\nbond j -> m\n", BG_ENAME, {{2, 13}}, "'b'"},
+    {"infinite constant in a law", "SE F e = 1\nI m m = 1/0\n1 v\nbond F -> v\nbond v -> m\n", BG_EVALUE,
+     {{2, 10}, {2, 8}}, "'m'"},
+    {"port number out of range", "1 a\n1 b\nTF tf m = 2\nbond a -> tf.4294967297\nbond tf.2 -> b\n",
+     BG_ESYNTAX, {{4, 11}}, "4294967297"},
+    {"import inside a subsystem", "subsystem S\nimport \"x.bg\"\nend\n", BG_ESYNTAX, {{2, 1}}, "'import'"},
+    {"expression nested too deeply",
+     "param a = ((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((("
+     "((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((("
+     "((((((((((((((((((((((((((((((((((((((((((((((((((((((((((((1\n", BG_ESYNTAX, {{1, 0}}, "nested"},
     {"unknown element kind", "param a = 1\nXF x m = 1\n", BG_ESYNTAX, {{2, 1}}, "XF"},
     {"duplicate name", "1 j\nI mass m = 1\nI mass m = 2\nbond j -> mass\n", BG_ENAME, {{3, 3}},
      "'mass'"},
