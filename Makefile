@@ -28,10 +28,12 @@ test: build
 valgrind: build
 	@sh scripts/valgrind-tests.sh $(BUILD)
 
+# The sanitizer run uses the tape's portable interpreter (BG_TAPE_NATIVE=0); the plain and valgrind
+# runs use its native code, so both evaluators run the whole suite.
 asan: deps
 	@cmake -S . -B $(BUILD)-asan -DCMAKE_BUILD_TYPE=Debug -DCTBA_SANITIZE=ON >/dev/null
 	@cmake --build $(BUILD)-asan -j $(JOBS)
-	@cd $(BUILD)-asan && ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp ctest --output-on-failure -j $(JOBS) -LE slow
+	@cd $(BUILD)-asan && BG_TAPE_NATIVE=0 ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp ctest --output-on-failure -j $(JOBS) -LE slow
 
 fuzz: deps
 	@CC=clang cmake -S . -B $(BUILD)-fuzz -DCMAKE_BUILD_TYPE=Debug -DCTBA_FUZZ=ON >/dev/null

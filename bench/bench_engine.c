@@ -288,7 +288,7 @@ out:
 
 /* ---- main ---------------------------------------------------------------------------------- */
 
-/* Part (d) alone: the 17-mass chain's right-hand side, tape and emitted C. */
+/* Part (d) alone: the right-hand sides of the 17-mass chain and the vehicle, tape and emitted C. */
 static int rhs_only(long evals) {
   char *chain17 = chain_text(17, NULL);
   bg_model *m = build("chain17.bg", chain17);
@@ -302,6 +302,18 @@ static int rhs_only(long evals) {
     printf("    emitted C not measured: %s\n", er.why);
   }
 
+  bg_model *veh = NULL;
+  char verr[1024];
+  if (ctba_build(NULL, "vehicle.bg", &veh, verr, sizeof verr) == 0) {
+    emit_result ev = bench_emitted(veh, evals / 2);
+    printf("%-58s %11.1f ns\n", "(d) rhs, tape, CTBA vehicle (model/vehicle.bg)", ev.tape_ns);
+    if (ev.ok) {
+      printf("%-58s %11.1f ns\n", "    rhs, emitted C -O2 (dlopen)", ev.c_ns);
+      printf("%-58s %14.2f\n", "    tape / emitted C", ev.tape_ns / ev.c_ns);
+      printf("%-58s %14.1e\n", "    max relative difference tape vs C", ev.max_rel_diff);
+    }
+  }
+  bg_model_free(&veh);
   bg_model_free(&m);
   free(chain17);
   return 0;

@@ -144,6 +144,12 @@ size_t bg_tape_work_size(const bg_tape *t);   /* doubles of scratch bg_tape_eval
 int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
                  double *work, double *out);
 
+/* The same with the portable interpreter, whether or not the tape has native code; and whether
+** it has (x86-64 Linux, unless BG_TAPE_NATIVE=0 was set when it was compiled). */
+int bg_tape_eval_portable(const bg_tape *t, double time, const double *x, const double *p,
+                          const double *u, double *work, double *out);
+int bg_tape_is_native(const bg_tape *t);
+
 /* Human-readable listing of the tape (one instruction a line: "r12 = r3 * r7"). */
 void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud);
 

@@ -2,27 +2,30 @@
 ** bg_tape.c -- the DAG's back ends: the tape (compiled once, evaluated many times without
 ** allocation) and straight-line C (see bg_expr.h).
 **
-** A tape is a list of batches.  A batch is one opcode applied to n independent entries, each
-** entry naming its destination and up to four operands by index; the batch also fixes, for
-** each operand, the array the index points into: the work array, out[], x[], p[], u[], the
-** tape's constants, or t.  Leaves are therefore read in place (no gather, no copy) and roots
-** are written straight into out[].  Evaluation is one switch per batch and a tight loop over
-** its entries, two at a time, so the dispatch cost is paid per batch, not per instruction.
+** A tape is a list of batches over one register file: parameters, states, inputs, time,
+** constants, the roots, then work registers.  A batch is one opcode applied to n independent
+** entries, each naming its destination and up to four operands by register number.  It has two
+** evaluators.  The portable one copies the leaves into the register file, runs one switch per
+** batch and a tight loop over its entries (two at a time), and copies the roots out.  On
+** x86-64 Linux the tape is also translated into machine code (see "native code" below), which
+** reads the leaves in place and writes the roots straight into out[]; the two give the same bits.
 **
 ** Compiling: the reachable non-leaf nodes become entries; a product used once by a sum or
 ** difference is fused into it (MULADD, and MUL2ADD when both sides are such products), x^2
-** becomes SQR.  Entries are scheduled by level (1 + the highest level of their operands; leaves
-** are level 0), so entries of one level never depend on each other; within a level they are
-** grouped by opcode and operand arrays, which makes batches long (a 17-mass chain is four
-** batches).  Work slots are reused as soon as their last reader has run (linear scan over the
-** schedule, LIFO free list).  Roots that are leaves, constants or repeats of an earlier root
-** are copied into out[] at the end.
+** becomes SQR.  Every entry has an earliest level (1 + the highest level of its operands; leaves
+** are level 0) and a latest one (one less than its earliest reader's latest).  Levels are then
+** filled in order: an op runs at a level when one of its ready entries can wait no longer, and
+** every ready entry of that op runs with it, so entries of one batch never depend on each other
+** and batches are long (the 37-state vehicle is 214 entries in 49 batches).  Work registers are
+** reused as soon as their last reader has run (linear scan, LIFO free list).  Roots that are
+** leaves, constants or repeats of an earlier root are copied into out[] at the end.
 **
 ** The opcodes are one table (TAPE_OPS): name, the DAG op it implements (-1 for fused forms),
 ** a synopsis in which A, B, C, E are the operands and D the destination, and the C expression
-** the evaluator runs.  The dispatch switch, the op names and bg_tape_explain's listing all come
-** from that table.
+** the evaluators run.  The dispatch switch, the native code's helper functions, the op names
+** and bg_tape_explain's listing all come from that table.
 */
+#define _DEFAULT_SOURCE   /* MAP_ANONYMOUS */
 #include "bg_expr.h"
 #include "bg_mem.h"
 
@@ -30,8 +33,20 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
+#if defined(__x86_64__) && defined(__linux__) && !defined(BG_NO_NATIVE)
+#include <sys/mman.h>
+#include <unistd.h>
+#endif
 
 static inline double t_sign(double a) { return a > 0 ? 1.0 : a < 0 ? -1.0 : a; }
+/* fmin and fmax with the sign of zero fixed (min(-0, +0) = -0), so that every evaluator, inlined
+** or not, gives the same bits */
+static inline double t_min(double a, double b) {
+  return isnan(a) ? b : isnan(b) ? a : a < b ? a : b < a ? b : signbit(a) ? a : b;
+}
+static inline double t_max(double a, double b) {
+  return isnan(a) ? b : isnan(b) ? a : a > b ? a : b > a ? b : signbit(a) ? b : a;
+}
 
 /* name, DAG op, synopsis, evaluation (TA, TB, TC, TE: operand values) */
 #define TAPE_OPS(X)                                                              \
@@ -63,8 +78,8 @@ static inline double t_sign(double a) { return a > 0 ? 1.0 : a < 0 ? -1.0 : a; }
   X(ABS, BG_OP_ABS, "D = fabs(A)", fabs(TA))                                     \
   X(SIGN, BG_OP_SIGN, "D = sign(A)", t_sign(TA))                                 \
   X(STEP, BG_OP_STEP, "D = A >= 0 ? 1 : 0", TA >= 0 ? 1.0 : 0.0)                 \
-  X(MIN, BG_OP_MIN, "D = fmin(A, B)", fmin(TA, TB))                              \
-  X(MAX, BG_OP_MAX, "D = fmax(A, B)", fmax(TA, TB))                              \
+  X(MIN, BG_OP_MIN, "D = fmin(A, B)", t_min(TA, TB))                             \
+  X(MAX, BG_OP_MAX, "D = fmax(A, B)", t_max(TA, TB))                             \
   X(LT, BG_OP_LT, "D = A < B ? 1 : 0", TA < TB ? 1.0 : 0.0)                      \
   X(LE, BG_OP_LE, "D = A <= B ? 1 : 0", TA <= TB ? 1.0 : 0.0)                    \
   X(GT, BG_OP_GT, "D = A > B ? 1 : 0", TA > TB ? 1.0 : 0.0)                      \
@@ -96,57 +111,51 @@ static const char *const tape_syn[] = {
 #undef X
 };
 
-/* The arrays an operand index can point into.  Destinations are A_WORK or A_OUT. */
-enum { A_WORK, A_OUT, A_X, A_P, A_U, A_CONST, A_TIME, A__COUNT };
-
+/* Register file, in this order: parameters, states, inputs, time, constants, roots, work. */
 typedef struct {
-  int32_t d, a, b, c, e;   /* indices into the batch's arrays; unused operands 0 */
+  uint32_t d, a, b, c, e;   /* register numbers; unused operands 0 */
 } entry;
 
 typedef struct {
   uint8_t op;
-  uint8_t arr[5];           /* array of d, a, b, c, e */
   int32_t n;                /* entries */
 } batch;
 
-typedef struct {
-  uint8_t arr;
-  int32_t index;            /* out[root] = arr[index] */
-  int32_t root;
-} fixup;
-
 struct bg_tape {
-  int nroots, ninstr, nconst, nwork, nbatch, nfix;
+  int nroots, ninstr, nconst, nbatch, nfix;
+  int np, nx, nu;           /* leaf regions: one register per index up to the highest read */
+  int r_x, r_u, r_t, r_k, r_o, r_w, nreg;   /* region starts (parameters start at 0), size */
   batch *bat;
   entry *ent;               /* ninstr, in batch order */
   double *kval;             /* constants */
-  double *zeros;            /* read in place of a NULL x, p or u */
-  fixup *fix;
+  int32_t *fixroot, *fixreg;  /* out[fixroot[i]] = R[fixreg[i]]: roots no entry writes */
+  double *zeros;            /* read in place of a NULL x, p or u by native code */
+  void *code;               /* native code, or NULL: see below */
+  size_t code_size;
 };
 
-static int leaf_arr(bg_op op) {
-  return op == BG_OP_STATE ? A_X : op == BG_OP_PARAM ? A_P : op == BG_OP_INPUT ? A_U : -1;
+static int load_kind(bg_op op) {
+  return op == BG_OP_STATE ? 0 : op == BG_OP_PARAM ? 1 : op == BG_OP_INPUT ? 2 : -1;
 }
 
-/* 0, 1, 2 for x, p, u leaves; -1 otherwise */
-static int load_kind(bg_op op) {
-  int a = leaf_arr(op);
-  return a < 0 ? -1 : a - A_X;
-}
+static void native_free(bg_tape *t);
+static void native_compile(bg_tape *t);
 
 void bg_tape_free(bg_tape *t) {
   if (!t) return;
   bg_free(t->bat);
   bg_free(t->ent);
   bg_free(t->kval);
+  bg_free(t->fixroot);
+  bg_free(t->fixreg);
   bg_free(t->zeros);
-  bg_free(t->fix);
+  native_free(t);
   bg_free(t);
 }
 
 int bg_tape_nroots(const bg_tape *t) { return t ? t->nroots : 0; }
 int bg_tape_ninstr(const bg_tape *t) { return t ? t->ninstr : 0; }
-size_t bg_tape_work_size(const bg_tape *t) { return t ? (size_t)t->nwork : 0; }
+size_t bg_tape_work_size(const bg_tape *t) { return t ? (size_t)t->nreg : 0; }
 
 /* ---- compiling ------------------------------------------------------------------------- */
 
@@ -182,16 +191,13 @@ static int mark_reachable(const bg_dag *d, const bg_ex *roots, int nroots, unsig
   return n;
 }
 
-/* Per node while compiling: where its value lives, and for entries their shape. */
+/* An entry while compiling. */
 typedef struct {
-  int32_t arr, index;       /* operand reference; A_WORK index assigned by the allocator */
-  int32_t level;
-  int32_t last;             /* schedule position of the last reader (A_WORK values) */
-} noderef;
-
-typedef struct {
-  int32_t node, op, key, level;
+  int32_t node, op;
   int32_t opnd[4];          /* operand node ids, -1 unused */
+  int32_t asap, alap;       /* earliest and latest level */
+  int32_t wait;             /* operands not yet scheduled */
+  int32_t next;             /* ready list link */
 } pending;
 
 /* A product that a sum may absorb: used once, not a root. */
@@ -199,14 +205,54 @@ static int fusable(const bg_dag *d, const unsigned char *fl, const int *uses, bg
   return bg_dag_node(d, e)->op == BG_OP_MUL && uses[e] == 1 && !(fl[e] & F_ROOT);
 }
 
+/* The entry for node id: its tape op and operand nodes, with fused products inlined. */
+static pending make_entry(const bg_dag *d, const unsigned char *fl, const int *dag2tape, int id) {
+  const bg_node *nd = bg_dag_node(d, id);
+  pending p;
+  memset(&p, 0, sizeof p);
+  p.node = id;
+  p.op = dag2tape[nd->op];
+  p.opnd[0] = nd->a;
+  p.opnd[1] = bg_op_arity(nd->op) >= 2 ? nd->b : -1;
+  p.opnd[2] = bg_op_arity(nd->op) >= 3 ? nd->c : -1;
+  p.opnd[3] = -1;
+  double e2;
+  if (nd->op == BG_OP_POW && bg_dag_is_const(d, nd->b, &e2) && e2 == 2.0) {
+    p.op = T_SQR;
+    p.opnd[1] = -1;
+  }
+  if (nd->op == BG_OP_ADD || nd->op == BG_OP_SUB) {
+    int fa = (fl[nd->a] & F_FUSED) != 0, fb = (fl[nd->b] & F_FUSED) != 0;
+    const bg_node *ma = bg_dag_node(d, nd->a), *mb = bg_dag_node(d, nd->b);
+    if (fa && fb) {
+      p.op = nd->op == BG_OP_ADD ? T_MUL2ADD : T_MUL2SUB;
+      p.opnd[0] = ma->a;
+      p.opnd[1] = ma->b;
+      p.opnd[2] = mb->a;
+      p.opnd[3] = mb->b;
+    } else if (fa) {
+      p.op = nd->op == BG_OP_ADD ? T_MULADD : T_MULSUB;
+      p.opnd[0] = ma->a;
+      p.opnd[1] = ma->b;
+      p.opnd[2] = nd->b;
+    } else if (fb) {
+      p.op = nd->op == BG_OP_ADD ? T_MULADD : T_NMULADD;
+      p.opnd[0] = mb->a;
+      p.opnd[1] = mb->b;
+      p.opnd[2] = nd->a;
+    }
+  }
+  return p;
+}
+
 bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   if (!d || nroots < 0 || (nroots > 0 && !roots) || bg_dag_failed(d)) return NULL;
   bg_tape *t = bg_calloc(1, sizeof *t);
   unsigned char *fl = NULL;
   int *uses = NULL;
-  noderef *ref = NULL;
+  int32_t *reg = NULL, *pix = NULL, *last = NULL, *freel = NULL, *order = NULL, *rd = NULL,
+          *rdstart = NULL;
   pending *pd = NULL;
-  int32_t *cnt = NULL, *freel = NULL, *order = NULL;
   if (!t) return NULL;
   t->nroots = nroots;
   int n = mark_reachable(d, roots, nroots, &fl, &uses);
@@ -216,14 +262,16 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   for (int op = 0; op < T__COUNT; op++)
     if (tape_dag_op[op] >= 0) dag2tape[tape_dag_op[op]] = op;
 
-  /* fuse single-use products into the sums and differences that read them; count */
-  int nconst = 0, ninstr = 0, maxidx = -1;
+  /* fuse single-use products into the sums and differences that read them; count; size the
+  ** leaf regions */
+  int nconst = 0, ninstr = 0, maxi[3] = {-1, -1, -1};
   for (int id = 0; id < n; id++) {
     if (!(fl[id] & F_REACH)) continue;
     const bg_node *nd = bg_dag_node(d, id);
     if (nd->op == BG_OP_UNKNOWN) goto fail;
     if (nd->op == BG_OP_CONST) nconst++;
-    if (leaf_arr(nd->op) >= 0 && nd->index > maxidx) maxidx = nd->index;
+    int k = load_kind(nd->op);
+    if (k >= 0 && nd->index > maxi[k]) maxi[k] = nd->index;
     if (bg_op_arity(nd->op) == 0) continue;
     if (nd->op == BG_OP_ADD || nd->op == BG_OP_SUB) {
       if (fusable(d, fl, uses, nd->a)) fl[nd->a] |= F_FUSED;
@@ -233,203 +281,471 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   for (int id = 0; id < n; id++)
     if ((fl[id] & F_REACH) && !(fl[id] & F_FUSED) && bg_op_arity(bg_dag_node(d, id)->op) > 0) ninstr++;
   t->ninstr = ninstr;
-  t->ent = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *t->ent);
-  t->bat = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *t->bat);
+  t->nx = maxi[0] + 1;
+  t->np = maxi[1] + 1;
+  t->nu = maxi[2] + 1;
+  t->r_x = t->np;
+  t->r_u = t->r_x + t->nx;
+  t->r_t = t->r_u + t->nu;
+  t->r_k = t->r_t + 1;
+  t->r_o = t->r_k + nconst;
+  t->r_w = t->r_o + nroots;
+  size_t ni = (size_t)(ninstr ? ninstr : 1), nn = (size_t)(n ? n : 1);
+  t->ent = bg_malloc(ni * sizeof *t->ent);
+  t->bat = bg_malloc(ni * sizeof *t->bat);
   t->kval = bg_malloc((size_t)(nconst ? nconst : 1) * sizeof *t->kval);
-  t->zeros = bg_calloc((size_t)(maxidx + 1 > 0 ? maxidx + 1 : 1), sizeof *t->zeros);
-  t->fix = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fix);
-  ref = bg_malloc((size_t)(n ? n : 1) * sizeof *ref);
-  pd = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *pd);
-  order = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *order);
-  freel = bg_malloc((size_t)(ninstr ? ninstr : 1) * sizeof *freel);
-  if (!t->ent || !t->bat || !t->kval || !t->zeros || !t->fix || !ref || !pd || !order || !freel)
+  t->fixroot = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fixroot);
+  t->fixreg = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fixreg);
+  reg = bg_malloc(nn * sizeof *reg);
+  pix = bg_malloc(nn * sizeof *pix);
+  pd = bg_malloc(ni * sizeof *pd);
+  order = bg_malloc(ni * sizeof *order);
+  freel = bg_malloc(ni * sizeof *freel);
+  last = bg_malloc(ni * sizeof *last);
+  rdstart = bg_calloc(ni + 1, sizeof *rdstart);
+  rd = bg_malloc(4 * ni * sizeof *rd);
+  if (!t->ent || !t->bat || !t->kval || !t->fixroot || !t->fixreg || !reg || !pix || !pd ||
+      !order || !freel || !last || !rdstart || !rd)
     goto fail;
 
-  /* where each value lives: roots computed by an entry go to out[first position] */
+  /* leaves get their region's register; entries are listed in id order (topological) with
+  ** their earliest level: 1 + the highest level of their operands (leaves are level 0) */
+  int ip = 0, nlevel = 0;
   for (int id = 0; id < n; id++) {
-    ref[id].arr = A_WORK;
-    ref[id].index = -1;
-    ref[id].level = 0;
-    ref[id].last = -1;
-  }
-  for (int k = nroots - 1; k >= 0; k--)
-    if (bg_op_arity(bg_dag_node(d, roots[k])->op) > 0) {
-      ref[roots[k]].arr = A_OUT;
-      ref[roots[k]].index = k;
-    }
-
-  /* entries in id order (a topological order) with their levels and group keys */
-  int ip = 0, nlevel = 1, nkey = 0, keys[64];
-  for (int id = 0; id < n; id++) {
+    reg[id] = -1;
+    pix[id] = -1;
     if (!(fl[id] & F_REACH)) continue;
     const bg_node *nd = bg_dag_node(d, id);
-    int la = leaf_arr(nd->op);
+    int k = load_kind(nd->op);
     if (nd->op == BG_OP_CONST) {
-      ref[id].arr = A_CONST;
-      ref[id].index = t->nconst;
+      reg[id] = t->r_k + t->nconst;
       t->kval[t->nconst++] = nd->value;
-      continue;
-    }
-    if (la >= 0 || nd->op == BG_OP_TIME) {
-      ref[id].arr = la >= 0 ? la : A_TIME;
-      ref[id].index = la >= 0 ? nd->index : 0;
-      continue;
-    }
-    pending p = {id, dag2tape[nd->op], 0, 0, {nd->a, nd->b, nd->c, -1}};
-    if (bg_op_arity(nd->op) < 3) p.opnd[2] = -1;
-    if (bg_op_arity(nd->op) < 2) p.opnd[1] = -1;
-    double e2;
-    if (nd->op == BG_OP_POW && bg_dag_is_const(d, nd->b, &e2) && e2 == 2.0) {
-      p.op = T_SQR;
-      p.opnd[1] = -1;
-    }
-    if (nd->op == BG_OP_ADD || nd->op == BG_OP_SUB) {
-      int fa = (fl[nd->a] & F_FUSED) != 0, fb = (fl[nd->b] & F_FUSED) != 0;
-      const bg_node *ma = bg_dag_node(d, nd->a), *mb = bg_dag_node(d, nd->b);
-      if (fa && fb) {
-        p.op = nd->op == BG_OP_ADD ? T_MUL2ADD : T_MUL2SUB;
-        p.opnd[0] = ma->a;
-        p.opnd[1] = ma->b;
-        p.opnd[2] = mb->a;
-        p.opnd[3] = mb->b;
-      } else if (fa) {
-        p.op = nd->op == BG_OP_ADD ? T_MULADD : T_MULSUB;
-        p.opnd[0] = ma->a;
-        p.opnd[1] = ma->b;
-        p.opnd[2] = nd->b;
-      } else if (fb) {
-        p.op = nd->op == BG_OP_ADD ? T_MULADD : T_NMULADD;
-        p.opnd[0] = mb->a;
-        p.opnd[1] = mb->b;
-        p.opnd[2] = nd->a;
+    } else if (k >= 0) {
+      reg[id] = (k == 0 ? t->r_x : k == 1 ? 0 : t->r_u) + nd->index;
+    } else if (nd->op == BG_OP_TIME) {
+      reg[id] = t->r_t;
+    } else if (fl[id] & F_FUSED) {
+      /* inlined into its reader, which lists this node's operands as its own */
+    } else {
+      pending p = make_entry(d, fl, dag2tape, id);
+      p.asap = 1;
+      for (int j = 0; j < 4; j++) {
+        int o = p.opnd[j];
+        if (o >= 0 && pix[o] >= 0 && pd[pix[o]].asap + 1 > p.asap) p.asap = pd[pix[o]].asap + 1;
       }
+      if (p.asap > nlevel) nlevel = p.asap;
+      pix[id] = ip;
+      pd[ip++] = p;
     }
-    if (fl[id] & F_FUSED) { /* inlined into its reader: only its level matters */
-      ref[id].level = ref[nd->a].level > ref[nd->b].level ? ref[nd->a].level : ref[nd->b].level;
-      continue;
-    }
-    int lv = 0, key = p.op * 2 + (ref[id].arr == A_OUT);
-    for (int j = 0; j < 4; j++) {
-      int o = p.opnd[j];
-      key = key * A__COUNT + (o >= 0 ? ref[o].arr : 0);
-      if (o >= 0 && ref[o].level > lv) lv = ref[o].level;
-    }
-    ref[id].level = p.level = lv + 1;
-    if (lv + 2 > nlevel) nlevel = lv + 2;
-    int kid = 0;
-    while (kid < nkey && keys[kid] != key) kid++;
-    if (kid == nkey) {
-      if (nkey < 64) keys[nkey++] = key;
-      else kid = 63; /* rare: lump the overflow into one group (batches split below) */
-    }
-    p.key = kid;
-    pd[ip++] = p;
   }
 
-  /* schedule: stable counting sort by group, then by level -> order = (level, group, id) */
-  int nb = nlevel > nkey ? nlevel : nkey;
-  int32_t *by_key = freel; /* free list unused until the allocator runs */
-  cnt = bg_calloc((size_t)nb + 1, sizeof *cnt);
-  if (!cnt) goto fail;
-  for (int i = 0; i < ninstr; i++) cnt[pd[i].key + 1]++;
-  for (int b = 0; b < nb; b++) cnt[b + 1] += cnt[b];
-  for (int i = 0; i < ninstr; i++) by_key[cnt[pd[i].key]++] = i;
-  memset(cnt, 0, ((size_t)nb + 1) * sizeof *cnt);
-  for (int i = 0; i < ninstr; i++) cnt[pd[i].level + 1]++;
-  for (int b = 0; b < nb; b++) cnt[b + 1] += cnt[b];
-  for (int i = 0; i < ninstr; i++) order[cnt[pd[by_key[i]].level]++] = by_key[i];
-
-  /* register allocation: operands dying here free their slots before the result takes one */
-  for (int i = 0; i < ninstr; i++)
-    for (int j = 0; j < 4; j++)
-      if (pd[order[i]].opnd[j] >= 0) ref[pd[order[i]].opnd[j]].last = i;
-  int nfree = 0, nw = 0;
+  /* readers of each entry (CSR); latest level: one below the earliest reader's latest */
   for (int i = 0; i < ninstr; i++) {
-    pending *p = &pd[order[i]];
-    int32_t ix[5] = {0, 0, 0, 0, 0};
-    uint8_t ar[5] = {0, 0, 0, 0, 0};
+    pd[i].alap = nlevel;
+    pd[i].wait = 0;
+    for (int j = 0; j < 4; j++) {
+      int o = pd[i].opnd[j];
+      if (o >= 0 && pix[o] >= 0) {
+        rdstart[pix[o] + 1]++;
+        pd[i].wait++;
+      }
+    }
+  }
+  for (int i = 0; i < ninstr; i++) rdstart[i + 1] += rdstart[i];
+  for (int i = 0; i < ninstr; i++) last[i] = rdstart[i];
+  for (int i = 0; i < ninstr; i++)
+    for (int j = 0; j < 4; j++) {
+      int o = pd[i].opnd[j];
+      if (o >= 0 && pix[o] >= 0) rd[last[pix[o]]++] = i;
+    }
+  for (int i = ninstr - 1; i >= 0; i--)
+    for (int j = 0; j < 4; j++) {
+      int o = pd[i].opnd[j];
+      if (o >= 0 && pix[o] >= 0 && pd[pix[o]].alap > pd[i].alap - 1) pd[pix[o]].alap = pd[i].alap - 1;
+    }
+
+  /* schedule level by level: an op runs at a level when one of its ready entries can wait no
+  ** longer, and then every ready entry of that op runs with it, so same-op work from several
+  ** earliest levels lands in one batch */
+  int head[T__COUNT], minlate[T__COUNT], nord = 0, fresh = -1;
+  for (int op = 0; op < T__COUNT; op++) {
+    head[op] = -1;
+    minlate[op] = INT32_MAX;
+  }
+  for (int i = ninstr - 1; i >= 0; i--)
+    if (pd[i].wait == 0) {
+      pd[i].next = head[pd[i].op];
+      head[pd[i].op] = i;
+      if (pd[i].alap < minlate[pd[i].op]) minlate[pd[i].op] = pd[i].alap;
+    }
+  for (int lv = 1; nord < ninstr; lv++) {
+    int prev_op = nord ? pd[order[nord - 1]].op : -1;
+    for (int k = -1; k < T__COUNT; k++) {
+      int op = k < 0 ? prev_op : k; /* the last op of the previous level first: it may continue its batch */
+      if (op < 0 || (k >= 0 && op == prev_op) || minlate[op] > lv) continue;
+      int first = nord;
+      for (int i = head[op]; i >= 0; i = pd[i].next) order[nord++] = i;
+      head[op] = -1;
+      minlate[op] = INT32_MAX;
+      for (int s = first; s < nord; s++) {
+        int i = order[s];
+        for (int r = rdstart[i]; r < rdstart[i + 1]; r++)
+          if (--pd[rd[r]].wait == 0) {
+            pd[rd[r]].next = fresh;
+            fresh = rd[r];
+          }
+      }
+    }
+    while (fresh >= 0) { /* ready from the next level on */
+      int i = fresh, op = pd[i].op;
+      fresh = pd[i].next;
+      pd[i].next = head[op];
+      head[op] = i;
+      if (pd[i].alap < minlate[op]) minlate[op] = pd[i].alap;
+    }
+    if (lv > ninstr + 1) goto fail; /* cannot happen: every level runs the entries due there */
+  }
+
+  /* registers: roots an entry computes go to the root region at their first position; work
+  ** registers are reused once their last reader has run (operands dying at an entry free
+  ** their register before its result takes one) */
+  for (int k = nroots - 1; k >= 0; k--)
+    if (pix[roots[k]] >= 0) reg[roots[k]] = t->r_o + k;
+  for (int i = 0; i < ninstr; i++) last[i] = -1;
+  for (int s = 0; s < ninstr; s++)
+    for (int j = 0; j < 4; j++) {
+      int o = pd[order[s]].opnd[j];
+      if (o >= 0 && pix[o] >= 0) last[pix[o]] = s;
+    }
+  int nfree = 0, nw = 0;
+  for (int s = 0; s < ninstr; s++) {
+    pending *p = &pd[order[s]];
+    uint32_t ix[5] = {0, 0, 0, 0, 0};
     for (int j = 0; j < 4; j++) {
       int o = p->opnd[j];
       if (o < 0) continue;
-      ar[j + 1] = (uint8_t)ref[o].arr;
-      ix[j + 1] = ref[o].index;
-      if (ref[o].arr == A_WORK && ref[o].last == i) {
-        freel[nfree++] = ref[o].index;
-        ref[o].last = -1; /* freed once even if read twice */
+      ix[j + 1] = (uint32_t)reg[o];
+      if (pix[o] >= 0 && last[pix[o]] == s && reg[o] >= t->r_w) {
+        freel[nfree++] = reg[o];
+        last[pix[o]] = -1; /* freed once even if read twice */
       }
     }
-    noderef *r = &ref[p->node];
-    if (r->arr == A_WORK) r->index = nfree > 0 ? freel[--nfree] : nw++;
-    ar[0] = (uint8_t)r->arr;
-    ix[0] = r->index;
+    if (reg[p->node] < 0) reg[p->node] = nfree > 0 ? freel[--nfree] : t->r_w + nw++;
+    ix[0] = (uint32_t)reg[p->node];
     entry en = {ix[0], ix[1], ix[2], ix[3], ix[4]};
-    t->ent[i] = en;
+    t->ent[s] = en;
     batch *b = t->nbatch ? &t->bat[t->nbatch - 1] : NULL;
-    if (!b || b->op != p->op || memcmp(b->arr, ar, sizeof ar) != 0) {
+    if (!b || b->op != p->op) {
       b = &t->bat[t->nbatch++];
       b->op = (uint8_t)p->op;
-      memcpy(b->arr, ar, sizeof ar);
       b->n = 0;
     }
     b->n++;
   }
-  t->nwork = nw;
-  for (int k = 0; k < nroots; k++) {
-    const noderef *r = &ref[roots[k]];
-    if (r->arr == A_OUT && r->index == k) continue;
-    t->fix[t->nfix].arr = (uint8_t)r->arr;
-    t->fix[t->nfix].index = r->index;
-    t->fix[t->nfix].root = k;
-    t->nfix++;
-  }
+  t->nreg = t->r_w + nw;
+  int nz = t->np > t->nx ? t->np : t->nx;
+  t->zeros = bg_calloc((size_t)(nz > t->nu ? nz : t->nu) + 1, sizeof *t->zeros);
+  if (!t->zeros) goto fail;
+  for (int k = 0; k < nroots; k++)
+    if (reg[roots[k]] != t->r_o + k) {
+      t->fixroot[t->nfix] = k;
+      t->fixreg[t->nfix] = reg[roots[k]];
+      t->nfix++;
+    }
   bg_free(fl);
   bg_free(uses);
-  bg_free(ref);
+  bg_free(reg);
+  bg_free(pix);
   bg_free(pd);
   bg_free(order);
-  bg_free(cnt);
   bg_free(freel);
+  bg_free(last);
+  bg_free(rd);
+  bg_free(rdstart);
+  native_compile(t);
   return t;
 fail:
   bg_free(fl);
   bg_free(uses);
-  bg_free(ref);
+  bg_free(reg);
+  bg_free(pix);
   bg_free(pd);
   bg_free(order);
-  bg_free(cnt);
   bg_free(freel);
+  bg_free(last);
+  bg_free(rd);
+  bg_free(rdstart);
   bg_tape_free(t);
   return NULL;
 }
 
+/* ---- native code ----------------------------------------------------------------------- */
+
+/* On x86-64 with mmap, the batches are also translated, entry by entry and in the same order,
+** into straight-line SSE2 code: each operand is one memory operand [base + 8 * index], the base
+** register chosen by the operand's region (work, x, p, u, constants, out), so nothing is copied
+** in or out; each entry is loads, the same arithmetic the interpreter does in the same order
+** (results are bit-identical), and one store.  Ops other than the sum-and-product family call
+** the interpreter's own expression through a small C function.  The code is written to an
+** anonymous mapping that is then made read+execute; if any step fails the tape keeps only the
+** interpreter.  BG_TAPE_NATIVE=0 in the environment turns translation off. */
+#if defined(__x86_64__) && defined(__linux__) && !defined(BG_NO_NATIVE)
+#define BG_HAVE_NATIVE 1
+
+/* one C function per op, for the ones the translator does not inline */
+#define X(name, dop, syn, expr)                                             \
+  static double tape_fn_##name(double ta, double tb, double tc, double te) { \
+    (void)ta; (void)tb; (void)tc; (void)te;                                 \
+    return (expr);                                                          \
+  }
+#define TA ta
+#define TB tb
+#define TC tc
+#define TE te
+TAPE_OPS(X)
+#undef TA
+#undef TB
+#undef TC
+#undef TE
+#undef X
+
+typedef double (*tape_fn)(double, double, double, double);
+static const tape_fn tape_fns[] = {
+#define X(name, dop, syn, expr) tape_fn_##name,
+  TAPE_OPS(X)
+#undef X
+};
+
+/* operands named by the synopsis: A, B, C, E in order */
+static int op_arity(int op) {
+  int n = 0;
+  for (const char *s = tape_syn[op]; *s; s++) n += *s == 'A' || *s == 'B' || *s == 'C' || *s == 'E';
+  return n > 4 ? 4 : n;
+}
+
+enum { RBX = 3, RBP = 5, R12 = 12, R13 = 13, R14 = 14, R15 = 15 };
+
+typedef struct {
+  unsigned char *p, *end;
+  const bg_tape *t;
+} codebuf;
+
+static void put(codebuf *c, const unsigned char *b, size_t n) {
+  if (c->p + n > c->end) {
+    c->p = c->end + 1; /* overflow: noticed by the caller */
+    return;
+  }
+  memcpy(c->p, b, n);
+  c->p += n;
+}
+
+/* base register and index of register r of the file */
+static void where(const bg_tape *t, uint32_t r, int *base, int64_t *index) {
+  int64_t i = (int64_t)r;
+  if (i < t->r_x) *base = R14, *index = i;
+  else if (i < t->r_u) *base = R13, *index = i - t->r_x;
+  else if (i < t->r_t) *base = RBP, *index = i - t->r_u;
+  else if (i == t->r_t) *base = RBX, *index = i;
+  else if (i < t->r_o) *base = R12, *index = i - t->r_k;
+  else if (i < t->r_w) *base = R15, *index = i - t->r_o;
+  else *base = RBX, *index = i;
+}
+
+/* F2 [REX.B] 0F opc ModRM(10, xmm, base) [SIB] disp32: a scalar-double op on memory */
+static void sd_mem(codebuf *c, unsigned char opc, int xmm, uint32_t r) {
+  int base;
+  int64_t index;
+  where(c->t, r, &base, &index);
+  unsigned char b[10];
+  size_t n = 0;
+  int64_t disp = 8 * index;
+  b[n++] = 0xF2;
+  if (base >= 8) b[n++] = 0x41;
+  b[n++] = 0x0F;
+  b[n++] = opc;
+  b[n++] = (unsigned char)(0x80 | (xmm << 3) | (base & 7));
+  if ((base & 7) == 4) b[n++] = 0x24;
+  uint32_t d32 = (uint32_t)(int32_t)disp;
+  for (int k = 0; k < 4; k++) b[n++] = (unsigned char)(d32 >> (8 * k));
+  put(c, b, n);
+}
+
+static void sd_reg(codebuf *c, unsigned char opc, int dst, int src) {
+  unsigned char b[4] = {0xF2, 0x0F, opc, (unsigned char)(0xC0 | (dst << 3) | src)};
+  put(c, b, 4);
+}
+
+enum { LD = 0x10, ST = 0x11, ADDSD = 0x58, MULSD = 0x59, SUBSD = 0x5C, DIVSD = 0x5E };
+
+static void emit_entry(codebuf *c, int op, const entry *e) {
+  switch (op) {
+  case T_ADD: case T_SUB: case T_MUL: case T_DIV: {
+    unsigned char o = op == T_ADD ? ADDSD : op == T_SUB ? SUBSD : op == T_MUL ? MULSD : DIVSD;
+    sd_mem(c, LD, 0, e->a);
+    sd_mem(c, o, 0, e->b);
+    break;
+  }
+  case T_MULADD: case T_MULSUB:
+    sd_mem(c, LD, 0, e->a);
+    sd_mem(c, MULSD, 0, e->b);
+    sd_mem(c, op == T_MULADD ? ADDSD : SUBSD, 0, e->c);
+    break;
+  case T_NMULADD:             /* C - A * B */
+    sd_mem(c, LD, 1, e->a);
+    sd_mem(c, MULSD, 1, e->b);
+    sd_mem(c, LD, 0, e->c);
+    sd_reg(c, SUBSD, 0, 1);
+    break;
+  case T_MUL2ADD: case T_MUL2SUB:
+    sd_mem(c, LD, 0, e->a);
+    sd_mem(c, MULSD, 0, e->b);
+    sd_mem(c, LD, 1, e->c);
+    sd_mem(c, MULSD, 1, e->e);
+    sd_reg(c, op == T_MUL2ADD ? ADDSD : SUBSD, 0, 1);
+    break;
+  case T_SQR:
+    sd_mem(c, LD, 0, e->a);
+    sd_reg(c, MULSD, 0, 0);
+    break;
+  default: {                  /* xmm0..3 = operands; rax = the op's function; call rax */
+    uint32_t opnd[4] = {e->a, e->b, e->c, e->e};
+    int na = op_arity(op);
+    for (int j = 0; j < na; j++) sd_mem(c, LD, j, opnd[j]);
+    tape_fn fn = tape_fns[op];
+    uint64_t addr;
+    memcpy(&addr, &fn, sizeof addr);
+    unsigned char b[12] = {0x48, 0xB8};
+    for (int k = 0; k < 8; k++) b[2 + k] = (unsigned char)(addr >> (8 * k));
+    b[10] = 0xFF;
+    b[11] = 0xD0;
+    put(c, b, 12);
+    break;
+  }
+  }
+  sd_mem(c, ST, 0, e->d);
+}
+
+/* void code(double *work, const double *x, const double *p, const double *u, double *out,
+**           const double *k) */
+static const unsigned char prologue[] = {
+  0x53, 0x55, 0x41, 0x54, 0x41, 0x55, 0x41, 0x56, 0x41, 0x57, /* push rbx rbp r12 r13 r14 r15 */
+  0x48, 0x83, 0xEC, 0x08,                                     /* sub rsp, 8: align calls */
+  0x48, 0x89, 0xFB,                                           /* mov rbx, rdi */
+  0x49, 0x89, 0xF5,                                           /* mov r13, rsi */
+  0x49, 0x89, 0xD6,                                           /* mov r14, rdx */
+  0x48, 0x89, 0xCD,                                           /* mov rbp, rcx */
+  0x4D, 0x89, 0xC7,                                           /* mov r15, r8 */
+  0x4D, 0x89, 0xCC,                                           /* mov r12, r9 */
+};
+static const unsigned char epilogue[] = {
+  0x48, 0x83, 0xC4, 0x08,                                     /* add rsp, 8 */
+  0x41, 0x5F, 0x41, 0x5E, 0x41, 0x5D, 0x41, 0x5C, 0x5D, 0x5B, /* pop r15 r14 r13 r12 rbp rbx */
+  0xC3,                                                       /* ret */
+};
+
+#define NATIVE_MAX_ENTRIES 4000000   /* beyond this the interpreter runs (code would pass 300 MB) */
+#define NATIVE_ENTRY_BYTES 80        /* at most 4 loads, a call (12) and a store: 4*10+12+10 */
+
+static void native_free(bg_tape *t) {
+  if (t->code) munmap(t->code, t->code_size);
+  t->code = NULL;
+  t->code_size = 0;
+}
+
+static void native_compile(bg_tape *t) {
+  const char *env = getenv("BG_TAPE_NATIVE");
+  if ((env && strcmp(env, "0") == 0) || t->ninstr > NATIVE_MAX_ENTRIES) return;
+  long page = sysconf(_SC_PAGESIZE);
+  if (page <= 0) return;
+  size_t need = sizeof prologue + sizeof epilogue + (size_t)t->ninstr * NATIVE_ENTRY_BYTES;
+  size_t size = (need + (size_t)page - 1) / (size_t)page * (size_t)page;
+  void *mem = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
+  if (mem == MAP_FAILED) return;
+  codebuf c = {mem, (unsigned char *)mem + size, t};
+  put(&c, prologue, sizeof prologue);
+  const entry *e = t->ent;
+  for (int b = 0; b < t->nbatch; b++)
+    for (int i = 0; i < t->bat[b].n; i++) emit_entry(&c, t->bat[b].op, e++);
+  put(&c, epilogue, sizeof epilogue);
+  if (c.p > c.end || mprotect(mem, size, PROT_READ | PROT_EXEC) != 0) {
+    munmap(mem, size);
+    return;
+  }
+  t->code = mem;
+  t->code_size = size;
+}
+
+typedef void (*native_fn)(double *, const double *, const double *, const double *, double *,
+                          const double *);
+
+static void native_run(const bg_tape *t, double *work, const double *x, const double *p,
+                       const double *u, double *out) {
+  native_fn fn;
+  void *code = t->code;
+  memcpy(&fn, &code, sizeof fn);
+  fn(work, x, p, u, out, t->kval);
+}
+#else
+#define BG_HAVE_NATIVE 0
+static void native_free(bg_tape *t) { (void)t; }
+static void native_compile(bg_tape *t) { (void)t; }
+#endif
+
+int bg_tape_is_native(const bg_tape *t) { return t && t->code != NULL; }
+
 /* ---- evaluating ------------------------------------------------------------------------ */
+
+static void load_region(double *r, const double *v, int n) {
+  if (n <= 0) return;
+  if (v) memcpy(r, v, (size_t)n * sizeof *r);
+  else memset(r, 0, (size_t)n * sizeof *r);
+}
 
 int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
                  double *work, double *out) {
-  const double *src[A__COUNT] = {work, out, x ? x : t->zeros, p ? p : t->zeros, u ? u : t->zeros,
-                                 t->kval, &time};
-  double *dst[2] = {work, out};
+#if BG_HAVE_NATIVE
+  if (t->code) {
+    const double *xx = x ? x : t->zeros, *pp = p ? p : t->zeros, *uu = u ? u : t->zeros;
+    work[t->r_t] = time;
+    if (t->ninstr) native_run(t, work, xx, pp, uu, out);
+    for (int i = 0; i < t->nfix; i++) { /* roots no entry computes, by region */
+      int r = t->fixreg[i];
+      out[t->fixroot[i]] = r < t->r_x ? pp[r] : r < t->r_u ? xx[r - t->r_x] : r < t->r_t ? uu[r - t->r_u] :
+                           r == t->r_t ? time : r < t->r_o ? t->kval[r - t->r_k] : out[r - t->r_o];
+    }
+    return 0;
+  }
+#endif
+  return bg_tape_eval_portable(t, time, x, p, u, work, out);
+}
+
+int bg_tape_eval_portable(const bg_tape *t, double time, const double *x, const double *p,
+                          const double *u, double *work, double *out) {
+  double *R = work;
+  load_region(R, p, t->np);
+  load_region(R + t->r_x, x, t->nx);
+  load_region(R + t->r_u, u, t->nu);
+  R[t->r_t] = time;
+  if (t->nconst) memcpy(R + t->r_k, t->kval, (size_t)t->nconst * sizeof *R);
   const entry *e = t->ent;
   for (const batch *b = t->bat, *end = t->bat + t->nbatch; b < end; b++) {
-    double *D = dst[b->arr[0]];
-    const double *A = src[b->arr[1]], *B = src[b->arr[2]], *C = src[b->arr[3]], *E = src[b->arr[4]];
     int n = b->n;
     /* two entries a step (in order: a batch may run on into the next level, whose entries
     ** read what the earlier ones wrote) */
-#define TA A[q->a]
-#define TB B[q->b]
-#define TC C[q->c]
-#define TE E[q->e]
+#define TA R[q->a]
+#define TB R[q->b]
+#define TC R[q->c]
+#define TE R[q->e]
     switch (b->op) {
 #define X(name, dop, syn, expr)                     \
   case T_##name: {                                  \
     const entry *q = e, *last = e + (n & ~1);       \
     for (; q < last; q++) {                         \
-      D[q->d] = (expr);                             \
+      R[q->d] = (expr);                             \
       q++;                                          \
-      D[q->d] = (expr);                             \
+      R[q->d] = (expr);                             \
     }                                               \
-    if (n & 1) D[q->d] = (expr);                    \
+    if (n & 1) R[q->d] = (expr);                    \
     break;                                          \
   }
       TAPE_OPS(X)
@@ -442,25 +758,22 @@ int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p
 #undef TE
     e += n;
   }
-  for (int i = 0; i < t->nfix; i++) out[t->fix[i].root] = src[t->fix[i].arr][t->fix[i].index];
+  if (t->nroots) memcpy(out, R + t->r_o, (size_t)t->nroots * sizeof *out);
+  for (int i = 0; i < t->nfix; i++) out[t->fixroot[i]] = R[t->fixreg[i]];
   return 0;
 }
 
 /* ---- explaining ------------------------------------------------------------------------ */
 
-/* The listing numbers every operand as a register: work slots r0.., then out[k] as
-** r(nwork + k), then each leaf the tape reads as a further register bound by a LOAD line.  The
-** leaves are read in place at run time; LOAD only names them. */
+/* The listing numbers registers as: work registers r0.., then the roots' registers (out[k] is
+** r(nwork + k)), then each leaf the tape reads as a further register bound by a LOAD line. */
 typedef struct {
   const bg_tape *t;
   bg_leaf_namer namer;
   void *ud;
-  int32_t *leafreg[3];   /* per leaf array and index: register number + 1, 0 unseen */
-  int nleafreg, tbound;
+  int32_t *leafreg;      /* per register below r_o: listing number + 1, 0 unbound */
+  int nleaf;
 } explain_ctx;
-
-static const bg_op arr_op[A__COUNT] = {BG_OP_UNKNOWN, BG_OP_UNKNOWN, BG_OP_STATE, BG_OP_PARAM,
-                                        BG_OP_INPUT, BG_OP_CONST, BG_OP_TIME};
 
 static void leaf_text(bg_op op, int index, bg_leaf_namer namer, void *ud, char *buf, size_t n) {
   const char *nm = namer ? namer(ud, op, index) : NULL;
@@ -472,68 +785,67 @@ static void leaf_text(bg_op op, int index, bg_leaf_namer namer, void *ud, char *
     snprintf(buf, n, "%s[%d]", op == BG_OP_STATE ? "x" : op == BG_OP_PARAM ? "p" : "u", index);
 }
 
-static void operand_text(const explain_ctx *c, int arr, int index, char *buf, size_t n) {
-  if (arr == A_WORK)
-    snprintf(buf, n, "r%d", index);
-  else if (arr == A_OUT)
-    snprintf(buf, n, "r%d", c->t->nwork + index);
-  else if (arr == A_CONST)
-    snprintf(buf, n, "%.17g", c->t->kval[index]);
-  else
-    leaf_text(arr_op[arr], index, c->namer, c->ud, buf, n);
+/* The leaf a register below r_k holds. */
+static bg_op reg_leaf(const bg_tape *t, int r, int *index) {
+  if (r < t->r_x) return *index = r, BG_OP_PARAM;
+  if (r < t->r_u) return *index = r - t->r_x, BG_OP_STATE;
+  if (r < t->r_t) return *index = r - t->r_u, BG_OP_INPUT;
+  return *index = 0, BG_OP_TIME;
+}
+
+static void operand_text(const explain_ctx *c, int r, char *buf, size_t n) {
+  const bg_tape *t = c->t;
+  int nwork = t->nreg - t->r_w, index;
+  if (r >= t->r_w)
+    snprintf(buf, n, "r%d", r - t->r_w);
+  else if (r >= t->r_o)
+    snprintf(buf, n, "r%d", nwork + r - t->r_o);
+  else if (r >= t->r_k)
+    snprintf(buf, n, "%.17g", t->kval[r - t->r_k]);
+  else {
+    bg_op op = reg_leaf(t, r, &index);
+    leaf_text(op, index, c->namer, c->ud, buf, n);
+  }
 }
 
 /* Print the LOAD line binding a leaf the first time it is read. */
-static void bind_leaf(explain_ctx *c, FILE *out, int arr, int index) {
-  if (arr < A_X || arr > A_TIME || arr == A_CONST) return;
+static void bind_leaf(explain_ctx *c, FILE *out, int r) {
+  const bg_tape *t = c->t;
+  if (r >= t->r_k || (c->leafreg && c->leafreg[r])) return;
+  int index, num = t->nreg - t->r_w + t->nroots + c->nleaf++;
+  if (c->leafreg) c->leafreg[r] = num + 1;
   char buf[128];
-  int k = arr == A_TIME ? -1 : arr - A_X;
-  if (k < 0) {
-    if (c->tbound++) return;
-  } else if (c->leafreg[k]) {
-    if (c->leafreg[k][index]) return;
-    c->leafreg[k][index] = 1;
-  }
-  int reg = c->t->nwork + c->t->nroots + c->nleafreg++;
-  leaf_text(arr_op[arr], index, c->namer, c->ud, buf, sizeof buf);
-  if (arr == A_TIME)
-    fprintf(out, "%-8s r%-5d = t\n", "LOAD", reg);
+  bg_op op = reg_leaf(t, r, &index);
+  leaf_text(op, index, c->namer, c->ud, buf, sizeof buf);
+  if (op == BG_OP_TIME)
+    fprintf(out, "%-8s r%-5d = t\n", "LOAD", num);
   else
-    fprintf(out, "%-8s r%-5d = %s[%d]  ; %s\n", "LOAD", reg, k == 0 ? "x" : k == 1 ? "p" : "u", index, buf);
+    fprintf(out, "%-8s r%-5d = %s[%d]  ; %s\n", "LOAD", num,
+            op == BG_OP_STATE ? "x" : op == BG_OP_PARAM ? "p" : "u", index, buf);
 }
 
 void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud) {
   if (!t || !out) return;
+  int nwork = t->nreg - t->r_w;
   fprintf(out, "; tape: %d instructions in %d batches, %d work slots, %d constants, %d roots\n",
-          t->ninstr, t->nbatch, t->nwork, t->nconst, t->nroots);
+          t->ninstr, t->nbatch, nwork, t->nconst, t->nroots);
   fprintf(out, "; registers: %d work, then out[0..%d) from r%d, then the leaves (read in place)\n",
-          t->nwork, t->nroots, t->nwork);
-  explain_ctx c = {t, namer, ud, {NULL, NULL, NULL}, 0, 0};
-  size_t nz = 0;
-  const entry *e = t->ent;
-  for (int b = 0; b < t->nbatch; b++) /* bound the leaf index tables */
-    for (int i = 0; i < t->bat[b].n; i++, e++) {
-      int32_t ix[5] = {e->d, e->a, e->b, e->c, e->e};
-      for (int j = 1; j < 5; j++)
-        if (t->bat[b].arr[j] >= A_X && t->bat[b].arr[j] <= A_U && (size_t)ix[j] + 1 > nz) nz = (size_t)ix[j] + 1;
-    }
-  for (int i = 0; i < t->nfix; i++)
-    if (t->fix[i].arr >= A_X && t->fix[i].arr <= A_U && (size_t)t->fix[i].index + 1 > nz) nz = (size_t)t->fix[i].index + 1;
-  for (int k = 0; k < 3; k++) c.leafreg[k] = bg_calloc(nz ? nz : 1, sizeof *c.leafreg[k]);
+          nwork, t->nroots, nwork);
+  explain_ctx c = {t, namer, ud, bg_calloc((size_t)t->r_k + 1, sizeof(int32_t)), 0};
   char buf[128];
-  e = t->ent;
+  const entry *e = t->ent;
   for (int b = 0; b < t->nbatch; b++) {
     const batch *bt = &t->bat[b];
     for (int i = 0; i < bt->n; i++, e++) {
-      int32_t ix[5] = {e->d, e->a, e->b, e->c, e->e};
+      uint32_t ix[5] = {e->d, e->a, e->b, e->c, e->e};
       for (int j = 1; j < 5; j++)
-        if (strchr(tape_syn[bt->op], "DABCE"[j])) bind_leaf(&c, out, bt->arr[j], ix[j]);
+        if (strchr(tape_syn[bt->op], "DABCE"[j])) bind_leaf(&c, out, (int)ix[j]);
       fprintf(out, "%-8s ", tape_name[bt->op]);
       for (const char *s = tape_syn[bt->op]; *s; s++) {
         const char *at = strchr("DABCE", *s);
         if (at) {
           int j = (int)(at - "DABCE");
-          operand_text(&c, bt->arr[j], ix[j], buf, sizeof buf);
+          operand_text(&c, (int)ix[j], buf, sizeof buf);
           fprintf(out, j == 0 ? "%-6s" : "%s", buf);
         } else {
           fputc(*s, out);
@@ -542,18 +854,15 @@ void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud)
       fputc('\n', out);
     }
   }
-  for (int i = 0; i < t->nfix; i++) bind_leaf(&c, out, t->fix[i].arr, t->fix[i].index);
+  for (int i = 0; i < t->nfix; i++) bind_leaf(&c, out, t->fixreg[i]);
   for (int k = 0; k < t->nroots; k++) {
-    int arr = A_OUT, index = k;
+    int r = t->r_o + k;
     for (int i = 0; i < t->nfix; i++)
-      if (t->fix[i].root == k) {
-        arr = t->fix[i].arr;
-        index = t->fix[i].index;
-      }
-    operand_text(&c, arr, index, buf, sizeof buf);
+      if (t->fixroot[i] == k) r = t->fixreg[i];
+    operand_text(&c, r, buf, sizeof buf);
     fprintf(out, "%-8s out[%d] = %s\n", "OUT", k, buf);
   }
-  for (int k = 0; k < 3; k++) bg_free(c.leafreg[k]);
+  bg_free(c.leafreg);
 }
 
 /* ---- straight-line C ------------------------------------------------------------------- */

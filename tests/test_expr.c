@@ -505,6 +505,82 @@ static void test_tape_random(void **state) {
   }
 }
 
+/* Same bits, or both NaN. */
+static int same_value(double a, double b) {
+  return (isnan(a) && isnan(b)) || memcmp(&a, &b, sizeof a) == 0;
+}
+
+/* The native code (x86-64 Linux) and the portable interpreter run the same arithmetic in the
+** same order, so they must agree to the bit, on random DAGs that use every op and on a tape
+** large enough that its registers need wide displacements. */
+static void test_tape_native_matches_interpreter(void **state) {
+  (void)state;
+  const char *env = getenv("BG_TAPE_NATIVE");
+  int want_native = 0;
+#if defined(__x86_64__) && defined(__linux__)
+  want_native = !(env && strcmp(env, "0") == 0);
+#endif
+  enum { NPOOL = 400, NROOTS = 12 };
+  bg_ex pool[NPOOL], roots[NROOTS];
+  for (int rep = 0; rep < 40; rep++) {
+    bg_dag *d = bg_dag_new();
+    assert_int_equal(random_dag(d, pool, NPOOL, roots, NROOTS), 0);
+    roots[0] = pool[0];
+    roots[1] = pool[9];
+    roots[2] = pool[3];   /* a parameter root */
+    roots[3] = pool[7];   /* time */
+    bg_tape *t = bg_tape_compile(d, roots, NROOTS);
+    assert_non_null(t);
+    assert_int_equal(bg_tape_is_native(t), want_native);
+    double *w = malloc((bg_tape_work_size(t) + 1) * sizeof *w), o1[NROOTS], o2[NROOTS];
+    for (int trial = 0; trial < 10; trial++) {
+      double x[3], p[2], u[2], tm = urange(-3, 3);
+      for (int i = 0; i < 3; i++) x[i] = urange(-3, 3);
+      for (int i = 0; i < 2; i++) p[i] = urange(-3, 3);
+      for (int i = 0; i < 2; i++) u[i] = urange(-3, 3);
+      int nulls = trial == 9;   /* NULL arrays read as zeros on both paths */
+      bg_tape_eval(t, tm, nulls ? NULL : x, nulls ? NULL : p, nulls ? NULL : u, w, o1);
+      bg_tape_eval_portable(t, tm, nulls ? NULL : x, nulls ? NULL : p, nulls ? NULL : u, w, o2);
+      for (int k = 0; k < NROOTS; k++)
+        if (!same_value(o1[k], o2[k]))
+          fail_msg("rep %d root %d: native %.17g, interpreter %.17g", rep, k, o1[k], o2[k]);
+    }
+    free(w);
+    bg_tape_free(t);
+    bg_dag_free(d);
+  }
+  /* 60 000 chained entries over 5 000 states and parameters: registers far past 2^16 */
+  bg_dag *d = bg_dag_new();
+  enum { NBIG = 5000 };
+  bg_ex acc = X(d, 0), big[3];
+  for (int i = 0; i < 20000; i++) {
+    acc = bg_dag_add(d, bg_dag_mul(d, acc, P(d, i % NBIG)), X(d, (i * 7) % NBIG));
+    acc = OP1(d, BG_OP_TANH, acc);
+  }
+  big[0] = acc;
+  big[1] = bg_dag_sub(d, acc, X(d, NBIG - 1));
+  big[2] = X(d, NBIG - 2);
+  bg_tape *t = bg_tape_compile(d, big, 3);
+  assert_non_null(t);
+  assert_int_equal(bg_tape_is_native(t), want_native);
+  double *x = malloc(NBIG * sizeof *x), *p = malloc(NBIG * sizeof *p);
+  double *w = malloc(bg_tape_work_size(t) * sizeof *w), o1[3], o2[3];
+  for (int i = 0; i < NBIG; i++) {
+    x[i] = urange(-1, 1);
+    p[i] = urange(-1, 1);
+  }
+  bg_tape_eval(t, 0, x, p, NULL, w, o1);
+  bg_tape_eval_portable(t, 0, x, p, NULL, w, o2);
+  for (int k = 0; k < 3; k++) assert_true(same_value(o1[k], o2[k]));
+  assert_true(close_enough(o1[0], bg_dag_eval(d, big[0], 0, x, p, NULL, NULL), 1e-12));
+  assert_true(same_value(o1[2], x[NBIG - 2]));
+  free(x);
+  free(p);
+  free(w);
+  bg_tape_free(t);
+  bg_dag_free(d);
+}
+
 static void test_tape_ops_and_explain(void **state) {
   (void)state;
   bg_dag *d = bg_dag_new();
@@ -681,6 +757,7 @@ int main(void) {
     cmocka_unit_test(test_print),
     cmocka_unit_test(test_tape_random),
     cmocka_unit_test(test_tape_ops_and_explain),
+    cmocka_unit_test(test_tape_native_matches_interpreter),
     cmocka_unit_test(test_emit_c_compiles),
     cmocka_unit_test(test_out_of_memory),
   };
