@@ -111,6 +111,8 @@ static const char *const tape_syn[] = {
 #undef X
 };
 
+enum { FIX_P, FIX_X, FIX_U, FIX_T, FIX_K, FIX_OUT };
+
 /* Register file, in this order: parameters, states, inputs, time, constants, roots, work. */
 typedef struct {
   uint32_t d, a, b, c, e;   /* register numbers; unused operands 0 */
@@ -129,6 +131,8 @@ struct bg_tape {
   entry *ent;               /* ninstr, in batch order */
   double *kval;             /* constants */
   int32_t *fixroot, *fixreg;  /* out[fixroot[i]] = R[fixreg[i]]: roots no entry writes */
+  uint8_t *fixsrc;          /* the same register as an array (FIX_P ...) and an index in it */
+  int32_t *fixidx;
   double *zeros;            /* read in place of a NULL x, p or u by native code */
   void *code;               /* native code, or NULL: see below */
   size_t code_size;
@@ -148,6 +152,8 @@ void bg_tape_free(bg_tape *t) {
   bg_free(t->kval);
   bg_free(t->fixroot);
   bg_free(t->fixreg);
+  bg_free(t->fixsrc);
+  bg_free(t->fixidx);
   bg_free(t->zeros);
   native_free(t);
   bg_free(t);
@@ -296,6 +302,8 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   t->kval = bg_malloc((size_t)(nconst ? nconst : 1) * sizeof *t->kval);
   t->fixroot = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fixroot);
   t->fixreg = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fixreg);
+  t->fixsrc = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fixsrc);
+  t->fixidx = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fixidx);
   reg = bg_malloc(nn * sizeof *reg);
   pix = bg_malloc(nn * sizeof *pix);
   pd = bg_malloc(ni * sizeof *pd);
@@ -304,7 +312,7 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   last = bg_malloc(ni * sizeof *last);
   rdstart = bg_calloc(ni + 1, sizeof *rdstart);
   rd = bg_malloc(4 * ni * sizeof *rd);
-  if (!t->ent || !t->bat || !t->kval || !t->fixroot || !t->fixreg || !reg || !pix || !pd ||
+  if (!t->ent || !t->bat || !t->kval || !t->fixroot || !t->fixreg || !t->fixsrc || !t->fixidx || !reg || !pix || !pd ||
       !order || !freel || !last || !rdstart || !rd)
     goto fail;
 
@@ -449,7 +457,12 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   for (int k = 0; k < nroots; k++)
     if (reg[roots[k]] != t->r_o + k) {
       t->fixroot[t->nfix] = k;
-      t->fixreg[t->nfix] = reg[roots[k]];
+      int r = reg[roots[k]];
+      t->fixreg[t->nfix] = r;
+      t->fixsrc[t->nfix] = (uint8_t)(r < t->r_x ? FIX_P : r < t->r_u ? FIX_X : r < t->r_t ? FIX_U :
+                                     r == t->r_t ? FIX_T : r < t->r_o ? FIX_K : FIX_OUT);
+      t->fixidx[t->nfix] = r < t->r_x ? r : r < t->r_u ? r - t->r_x : r < t->r_t ? r - t->r_u :
+                           r == t->r_t ? 0 : r < t->r_o ? r - t->r_k : r - t->r_o;
       t->nfix++;
     }
   bg_free(fl);
@@ -525,9 +538,18 @@ static int op_arity(int op) {
 
 enum { RBX = 3, RBP = 5, R12 = 12, R13 = 13, R14 = 14, R15 = 15 };
 
+/* xmm2..xmm15 cache recently used registers of the file (memory stays the reference: every
+** result is stored), so an operand read again soon after is not loaded again.  Calls clobber
+** every xmm register and empty the cache. */
+#define CACHE_LO 2
+#define REUSE_WINDOW 32     /* entries ahead within which a second read makes caching pay */
+
 typedef struct {
   unsigned char *p, *end;
   const bg_tape *t;
+  int64_t held[16];         /* register each xmm holds, -1 none */
+  uint32_t age[16];
+  uint32_t clock;
 } codebuf;
 
 static void put(codebuf *c, const unsigned char *b, size_t n) {
@@ -551,63 +573,116 @@ static void where(const bg_tape *t, uint32_t r, int *base, int64_t *index) {
   else *base = RBX, *index = i;
 }
 
-/* F2 [REX.B] 0F opc ModRM(10, xmm, base) [SIB] disp32: a scalar-double op on memory */
+/* F2 [REX] 0F opc ModRM(10, xmm, base) [SIB] disp32: a scalar-double op on memory */
 static void sd_mem(codebuf *c, unsigned char opc, int xmm, uint32_t r) {
   int base;
   int64_t index;
   where(c->t, r, &base, &index);
-  unsigned char b[10];
+  unsigned char b[11];
   size_t n = 0;
-  int64_t disp = 8 * index;
   b[n++] = 0xF2;
-  if (base >= 8) b[n++] = 0x41;
+  if (xmm >= 8 || base >= 8) b[n++] = (unsigned char)(0x40 | (xmm >= 8) << 2 | (base >= 8));
   b[n++] = 0x0F;
   b[n++] = opc;
-  b[n++] = (unsigned char)(0x80 | (xmm << 3) | (base & 7));
+  b[n++] = (unsigned char)(0x80 | (xmm & 7) << 3 | (base & 7));
   if ((base & 7) == 4) b[n++] = 0x24;
-  uint32_t d32 = (uint32_t)(int32_t)disp;
+  uint32_t d32 = (uint32_t)(int32_t)(8 * index);
   for (int k = 0; k < 4; k++) b[n++] = (unsigned char)(d32 >> (8 * k));
   put(c, b, n);
 }
 
-static void sd_reg(codebuf *c, unsigned char opc, int dst, int src) {
-  unsigned char b[4] = {0xF2, 0x0F, opc, (unsigned char)(0xC0 | (dst << 3) | src)};
-  put(c, b, 4);
+/* pfx [REX] 0F opc ModRM(11, dst, src) */
+static void xmm_reg(codebuf *c, unsigned char pfx, unsigned char opc, int dst, int src) {
+  unsigned char b[5];
+  size_t n = 0;
+  b[n++] = pfx;
+  if (dst >= 8 || src >= 8) b[n++] = (unsigned char)(0x40 | (dst >= 8) << 2 | (src >= 8));
+  b[n++] = 0x0F;
+  b[n++] = opc;
+  b[n++] = (unsigned char)(0xC0 | (dst & 7) << 3 | (src & 7));
+  put(c, b, n);
 }
 
-enum { LD = 0x10, ST = 0x11, ADDSD = 0x58, MULSD = 0x59, SUBSD = 0x5C, DIVSD = 0x5E };
+enum { LD = 0x10, ST = 0x11, MOVAPD = 0x28, ADDSD = 0x58, MULSD = 0x59, SUBSD = 0x5C, DIVSD = 0x5E };
 
-static void emit_entry(codebuf *c, int op, const entry *e) {
+static int cache_find(const codebuf *c, uint32_t r) {
+  for (int k = CACHE_LO; k < 16; k++)
+    if (c->held[k] == (int64_t)r) return k;
+  return -1;
+}
+
+static int cache_slot(codebuf *c, uint32_t r) { /* a free xmm, else the least recently used */
+  int best = CACHE_LO;
+  for (int k = CACHE_LO; k < 16; k++) {
+    if (c->held[k] < 0) {
+      best = k;
+      break;
+    }
+    if (c->age[k] < c->age[best]) best = k;
+  }
+  c->held[best] = r;
+  c->age[best] = ++c->clock;
+  return best;
+}
+
+static void cache_flush(codebuf *c) {
+  for (int k = 0; k < 16; k++) c->held[k] = -1;
+}
+
+/* xmm dst = dst opc register r (opc LD: dst = r); keep: r is read again soon, cache it */
+static void operand(codebuf *c, unsigned char opc, int dst, uint32_t r, int keep) {
+  int k = cache_find(c, r);
+  if (k < 0 && keep) {
+    k = cache_slot(c, r);
+    sd_mem(c, LD, k, r);
+  }
+  if (k < 0) {
+    sd_mem(c, opc, dst, r);
+    return;
+  }
+  c->age[k] = ++c->clock;
+  if (opc == LD) xmm_reg(c, 0x66, MOVAPD, dst, k);
+  else xmm_reg(c, 0xF2, opc, dst, k);
+}
+
+static int is_call(int op) {
+  return !(op == T_ADD || op == T_SUB || op == T_MUL || op == T_DIV || op == T_MULADD ||
+           op == T_MULSUB || op == T_NMULADD || op == T_MUL2ADD || op == T_MUL2SUB || op == T_SQR);
+}
+
+/* One entry; keep: bit j set if operand j is read again soon, bit 4 if the result is. */
+static void emit_entry(codebuf *c, int op, const entry *e, unsigned keep) {
+  int k0 = keep & 1, k1 = (keep >> 1) & 1, k2 = (keep >> 2) & 1, k3 = (keep >> 3) & 1;
   switch (op) {
   case T_ADD: case T_SUB: case T_MUL: case T_DIV: {
     unsigned char o = op == T_ADD ? ADDSD : op == T_SUB ? SUBSD : op == T_MUL ? MULSD : DIVSD;
-    sd_mem(c, LD, 0, e->a);
-    sd_mem(c, o, 0, e->b);
+    operand(c, LD, 0, e->a, k0);
+    operand(c, o, 0, e->b, k1);
     break;
   }
   case T_MULADD: case T_MULSUB:
-    sd_mem(c, LD, 0, e->a);
-    sd_mem(c, MULSD, 0, e->b);
-    sd_mem(c, op == T_MULADD ? ADDSD : SUBSD, 0, e->c);
+    operand(c, LD, 0, e->a, k0);
+    operand(c, MULSD, 0, e->b, k1);
+    operand(c, op == T_MULADD ? ADDSD : SUBSD, 0, e->c, k2);
     break;
   case T_NMULADD:             /* C - A * B */
-    sd_mem(c, LD, 1, e->a);
-    sd_mem(c, MULSD, 1, e->b);
-    sd_mem(c, LD, 0, e->c);
-    sd_reg(c, SUBSD, 0, 1);
+    operand(c, LD, 1, e->a, k0);
+    operand(c, MULSD, 1, e->b, k1);
+    operand(c, LD, 0, e->c, k2);
+    xmm_reg(c, 0xF2, SUBSD, 0, 1);
     break;
   case T_MUL2ADD: case T_MUL2SUB:
-    sd_mem(c, LD, 0, e->a);
-    sd_mem(c, MULSD, 0, e->b);
-    sd_mem(c, LD, 1, e->c);
-    sd_mem(c, MULSD, 1, e->e);
-    sd_reg(c, op == T_MUL2ADD ? ADDSD : SUBSD, 0, 1);
+    operand(c, LD, 0, e->a, k0);
+    operand(c, MULSD, 0, e->b, k1);
+    operand(c, LD, 1, e->c, k2);
+    operand(c, MULSD, 1, e->e, k3);
+    xmm_reg(c, 0xF2, op == T_MUL2ADD ? ADDSD : SUBSD, 0, 1);
     break;
   case T_SQR:
-    sd_mem(c, LD, 0, e->a);
-    sd_reg(c, MULSD, 0, 0);
+    operand(c, LD, 0, e->a, k0);
+    xmm_reg(c, 0xF2, MULSD, 0, 0);
     break;
-  default: {                  /* xmm0..3 = operands; rax = the op's function; call rax */
+  default: {                  /* xmm0..3 = operands (from memory); rax = the op's function */
     uint32_t opnd[4] = {e->a, e->b, e->c, e->e};
     int na = op_arity(op);
     for (int j = 0; j < na; j++) sd_mem(c, LD, j, opnd[j]);
@@ -619,10 +694,14 @@ static void emit_entry(codebuf *c, int op, const entry *e) {
     b[10] = 0xFF;
     b[11] = 0xD0;
     put(c, b, 12);
+    cache_flush(c);
     break;
   }
   }
   sd_mem(c, ST, 0, e->d);
+  int k = cache_find(c, e->d);
+  if (k >= 0) c->held[k] = -1;   /* it held the old value */
+  if (keep & 16) xmm_reg(c, 0x66, MOVAPD, cache_slot(c, e->d), 0);
 }
 
 /* void code(double *work, const double *x, const double *p, const double *u, double *out,
@@ -644,7 +723,7 @@ static const unsigned char epilogue[] = {
 };
 
 #define NATIVE_MAX_ENTRIES 4000000   /* beyond this the interpreter runs (code would pass 300 MB) */
-#define NATIVE_ENTRY_BYTES 80        /* at most 4 loads, a call (12) and a store: 4*10+12+10 */
+#define NATIVE_ENTRY_BYTES 120       /* at most 4 cache loads, 4 operands, a call, a store, a move */
 
 static void native_free(bg_tape *t) {
   if (t->code) munmap(t->code, t->code_size);
@@ -661,11 +740,46 @@ static void native_compile(bg_tape *t) {
   size_t size = (need + (size_t)page - 1) / (size_t)page * (size_t)page;
   void *mem = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
   if (mem == MAP_FAILED) return;
-  codebuf c = {mem, (unsigned char *)mem + size, t};
+  /* keep flags, backwards: a read is worth caching if the same value is read again within
+  ** REUSE_WINDOW entries and before the next call */
+  unsigned char *keep = bg_malloc((size_t)(t->ninstr ? t->ninstr : 1));
+  unsigned char *ops = bg_malloc((size_t)(t->ninstr ? t->ninstr : 1));
+  int32_t *next = bg_malloc((size_t)t->nreg * sizeof *next + 1);
+  if (!keep || !ops || !next) {
+    bg_free(keep);
+    bg_free(ops);
+    bg_free(next);
+    munmap(mem, size);
+    return;
+  }
+  for (int b = 0, s = 0; b < t->nbatch; b++)
+    for (int i = 0; i < t->bat[b].n; i++) ops[s++] = t->bat[b].op;
+  for (int r = 0; r < t->nreg; r++) next[r] = INT32_MAX;
+  int32_t nextcall = INT32_MAX;
+  for (int s = t->ninstr - 1; s >= 0; s--) {
+    const entry *e = &t->ent[s];
+    uint32_t opnd[4] = {e->a, e->b, e->c, e->e};
+    int na = op_arity(ops[s]);
+    unsigned k = 0;
+    if (next[e->d] < nextcall && next[e->d] - s <= REUSE_WINDOW) k |= 16;
+    next[e->d] = INT32_MAX;
+    for (int j = 0; j < na; j++)
+      if (next[opnd[j]] < nextcall && next[opnd[j]] - s <= REUSE_WINDOW) k |= 1u << j;
+    for (int j = 0; j < na; j++) next[opnd[j]] = s;
+    keep[s] = (unsigned char)k;
+    if (is_call(ops[s])) nextcall = s;
+  }
+  codebuf c;
+  memset(&c, 0, sizeof c);
+  c.p = mem;
+  c.end = (unsigned char *)mem + size;
+  c.t = t;
+  cache_flush(&c);
   put(&c, prologue, sizeof prologue);
-  const entry *e = t->ent;
-  for (int b = 0; b < t->nbatch; b++)
-    for (int i = 0; i < t->bat[b].n; i++) emit_entry(&c, t->bat[b].op, e++);
+  for (int s = 0; s < t->ninstr; s++) emit_entry(&c, ops[s], &t->ent[s], keep[s]);
+  bg_free(keep);
+  bg_free(ops);
+  bg_free(next);
   put(&c, epilogue, sizeof epilogue);
   if (c.p > c.end || mprotect(mem, size, PROT_READ | PROT_EXEC) != 0) {
     munmap(mem, size);
@@ -701,6 +815,13 @@ static void load_region(double *r, const double *v, int n) {
   else memset(r, 0, (size_t)n * sizeof *r);
 }
 
+/* Roots that no entry computes: leaves, constants and repeats. */
+static void copy_fixed(const bg_tape *t, double time, const double *x, const double *p,
+                       const double *u, double *out) {
+  const double *src[6] = {p, x, u, &time, t->kval, out};
+  for (int i = 0; i < t->nfix; i++) out[t->fixroot[i]] = src[t->fixsrc[i]][t->fixidx[i]];
+}
+
 int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
                  double *work, double *out) {
 #if BG_HAVE_NATIVE
@@ -708,11 +829,7 @@ int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p
     const double *xx = x ? x : t->zeros, *pp = p ? p : t->zeros, *uu = u ? u : t->zeros;
     work[t->r_t] = time;
     if (t->ninstr) native_run(t, work, xx, pp, uu, out);
-    for (int i = 0; i < t->nfix; i++) { /* roots no entry computes, by region */
-      int r = t->fixreg[i];
-      out[t->fixroot[i]] = r < t->r_x ? pp[r] : r < t->r_u ? xx[r - t->r_x] : r < t->r_t ? uu[r - t->r_u] :
-                           r == t->r_t ? time : r < t->r_o ? t->kval[r - t->r_k] : out[r - t->r_o];
-    }
+    copy_fixed(t, time, xx, pp, uu, out);
     return 0;
   }
 #endif
@@ -759,7 +876,7 @@ int bg_tape_eval_portable(const bg_tape *t, double time, const double *x, const 
     e += n;
   }
   if (t->nroots) memcpy(out, R + t->r_o, (size_t)t->nroots * sizeof *out);
-  for (int i = 0; i < t->nfix; i++) out[t->fixroot[i]] = R[t->fixreg[i]];
+  copy_fixed(t, time, x ? x : t->zeros, p ? p : t->zeros, u ? u : t->zeros, out);
   return 0;
 }
 
