@@ -376,7 +376,7 @@ int bg_model_emit_c(const bg_model *m, FILE *out) {
 int bg_model_explain(const bg_model *m, FILE *out) {
   if (!compiled(m)) return BG_ESTATE;
   namer_ctx c = {m, 0, {{0}}, 0};
-  fprintf(out, "right-hand side tape: %d instructions, %zu work registers, %d roots\n", bg_tape_ninstr(m->t_rhs),
+  fprintf(out, "right-hand side tape: %d instructions, %zu registers (parameters, states, inputs, time, constants, roots, work), %d roots\n", bg_tape_ninstr(m->t_rhs),
           bg_tape_work_size(m->t_rhs), bg_tape_nroots(m->t_rhs));
   bg_tape_explain(m->t_rhs, out, bg_leaf_name, &c);
   return 0;

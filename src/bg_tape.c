@@ -135,7 +135,7 @@ struct bg_tape {
   int32_t *fixidx;
   double *zeros;            /* read in place of a NULL x, p or u by native code */
   void *code;               /* native code, or NULL: see below */
-  size_t code_size;
+  size_t code_size, code_len; /* mapping, bytes of code */
 };
 
 static int load_kind(bg_op op) {
@@ -787,6 +787,7 @@ static void native_compile(bg_tape *t) {
   }
   t->code = mem;
   t->code_size = size;
+  t->code_len = (size_t)(c.p - (unsigned char *)mem);
 }
 
 typedef void (*native_fn)(double *, const double *, const double *, const double *, double *,
@@ -948,6 +949,11 @@ void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud)
           t->ninstr, t->nbatch, nwork, t->nconst, t->nroots);
   fprintf(out, "; registers: %d work, then out[0..%d) from r%d, then the leaves (read in place)\n",
           nwork, t->nroots, nwork);
+  if (t->code)
+    fprintf(out, "; evaluated by native x86-64 code (%zu bytes); BG_TAPE_NATIVE=0 selects the interpreter\n",
+            t->code_len);
+  else
+    fprintf(out, "; evaluated by the portable interpreter\n");
   explain_ctx c = {t, namer, ud, bg_calloc((size_t)t->r_k + 1, sizeof(int32_t)), 0};
   char buf[128];
   const entry *e = t->ent;
