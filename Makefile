@@ -28,8 +28,8 @@ test: build
 valgrind: build
 	@sh scripts/valgrind-tests.sh $(BUILD)
 
-# The sanitizer run uses the tape's portable interpreter (BG_TAPE_NATIVE=0); the plain and valgrind
-# runs use its native code, so both evaluators run the whole suite.
+# Tape evaluators: the plain run translates tapes to native code at their 200th evaluation, the
+# valgrind run at once (BG_TAPE_NATIVE=1), the sanitizer run never (BG_TAPE_NATIVE=0).
 asan: deps
 	@cmake -S . -B $(BUILD)-asan -DCMAKE_BUILD_TYPE=Debug -DCTBA_SANITIZE=ON >/dev/null
 	@cmake --build $(BUILD)-asan -j $(JOBS)

@@ -144,11 +144,15 @@ size_t bg_tape_work_size(const bg_tape *t);   /* doubles of scratch bg_tape_eval
 int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
                  double *work, double *out);
 
-/* The same with the portable interpreter, whether or not the tape has native code; and whether
-** it has (x86-64 Linux, unless BG_TAPE_NATIVE=0 was set when it was compiled). */
+/* The same with the portable interpreter, whether or not the tape has native code.  Native
+** code (x86-64 Linux) is made at a tape's 200th evaluation, at compile time with
+** BG_TAPE_NATIVE=1 in the environment, never with BG_TAPE_NATIVE=0, or now by
+** bg_tape_translate (returns whether the tape has native code).  A tape, like a model, is
+** evaluated by one thread at a time. */
 int bg_tape_eval_portable(const bg_tape *t, double time, const double *x, const double *p,
                           const double *u, double *work, double *out);
 int bg_tape_is_native(const bg_tape *t);
+int bg_tape_translate(bg_tape *t);
 
 /* Human-readable listing of the tape (one instruction a line: "r12 = r3 * r7"). */
 void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud);

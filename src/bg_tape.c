@@ -7,7 +7,7 @@
 ** entries, each naming its destination and up to four operands by register number.  It has two
 ** evaluators.  The portable one copies the leaves into the register file, runs one switch per
 ** batch and a tight loop over its entries (two at a time), and copies the roots out.  On
-** x86-64 Linux the tape is also translated into machine code (see "native code" below), which
+** x86-64 Linux a tape evaluated often is also translated into machine code ("native code"), which
 ** reads the leaves in place and writes the roots straight into out[]; the two give the same bits.
 **
 ** Compiling: the reachable non-leaf nodes become entries; a product used once by a sum or
@@ -135,6 +135,8 @@ struct bg_tape {
   int32_t *fixidx;
   double *zeros;            /* read in place of a NULL x, p or u by native code */
   void *code;               /* native code, or NULL: see below */
+  long evals;               /* interpreted evaluations, counted until the translation */
+  int tried;                /* translation attempted */
   size_t code_size, code_len; /* mapping, bytes of code */
 };
 
@@ -144,6 +146,15 @@ static int load_kind(bg_op op) {
 
 static void native_free(bg_tape *t);
 static void native_compile(bg_tape *t);
+
+/* BG_TAPE_NATIVE: 0 never translate, 1 translate every tape when it is compiled, unset or
+** anything else: translate a tape at its NATIVE_AFTER-th evaluation (compiling stays cheap, and
+** tapes evaluated only a few times never pay for the translation). */
+#define NATIVE_AFTER 200
+static int native_mode(void) {
+  const char *env = getenv("BG_TAPE_NATIVE");
+  return env && strcmp(env, "0") == 0 ? 0 : env && strcmp(env, "1") == 0 ? 1 : 2;
+}
 
 void bg_tape_free(bg_tape *t) {
   if (!t) return;
@@ -475,7 +486,7 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   bg_free(last);
   bg_free(rd);
   bg_free(rdstart);
-  native_compile(t);
+  if (native_mode() == 1) native_compile(t);
   return t;
 fail:
   bg_free(fl);
@@ -501,7 +512,9 @@ fail:
 ** (results are bit-identical), and one store.  Ops other than the sum-and-product family call
 ** the interpreter's own expression through a small C function.  The code is written to an
 ** anonymous mapping that is then made read+execute; if any step fails the tape keeps only the
-** interpreter.  BG_TAPE_NATIVE=0 in the environment turns translation off. */
+** interpreter.  A tape is translated at its NATIVE_AFTER-th evaluation (see native_mode()), so
+** compiling a model stays as cheap as before and only the tapes a solver runs many times are
+** translated; the first ones run in the interpreter. */
 #if defined(__x86_64__) && defined(__linux__) && !defined(BG_NO_NATIVE)
 #define BG_HAVE_NATIVE 1
 
@@ -732,8 +745,8 @@ static void native_free(bg_tape *t) {
 }
 
 static void native_compile(bg_tape *t) {
-  const char *env = getenv("BG_TAPE_NATIVE");
-  if ((env && strcmp(env, "0") == 0) || t->ninstr > NATIVE_MAX_ENTRIES) return;
+  t->tried = 1;
+  if (native_mode() == 0 || t->ninstr > NATIVE_MAX_ENTRIES) return;
   long page = sysconf(_SC_PAGESIZE);
   if (page <= 0) return;
   size_t need = sizeof prologue + sizeof epilogue + (size_t)t->ninstr * NATIVE_ENTRY_BYTES;
@@ -803,10 +816,16 @@ static void native_run(const bg_tape *t, double *work, const double *x, const do
 #else
 #define BG_HAVE_NATIVE 0
 static void native_free(bg_tape *t) { (void)t; }
-static void native_compile(bg_tape *t) { (void)t; }
+static void native_compile(bg_tape *t) { t->tried = 1; }
 #endif
 
 int bg_tape_is_native(const bg_tape *t) { return t && t->code != NULL; }
+
+int bg_tape_translate(bg_tape *t) {
+  if (!t) return 0;
+  if (!t->tried) native_compile(t);
+  return t->code != NULL;
+}
 
 /* ---- evaluating ------------------------------------------------------------------------ */
 
@@ -826,6 +845,8 @@ static void copy_fixed(const bg_tape *t, double time, const double *x, const dou
 int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
                  double *work, double *out) {
 #if BG_HAVE_NATIVE
+  if (!t->code && !t->tried && ++((bg_tape *)t)->evals >= NATIVE_AFTER) /* a cache: see above */
+    native_compile((bg_tape *)t);
   if (t->code) {
     const double *xx = x ? x : t->zeros, *pp = p ? p : t->zeros, *uu = u ? u : t->zeros;
     work[t->r_t] = time;
@@ -953,7 +974,8 @@ void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud)
     fprintf(out, "; evaluated by native x86-64 code (%zu bytes); BG_TAPE_NATIVE=0 selects the interpreter\n",
             t->code_len);
   else
-    fprintf(out, "; evaluated by the portable interpreter\n");
+    fprintf(out, "; evaluated by the portable interpreter%s\n",
+            BG_HAVE_NATIVE && !t->tried ? " (native code from the 200th evaluation)" : "");
   explain_ctx c = {t, namer, ud, bg_calloc((size_t)t->r_k + 1, sizeof(int32_t)), 0};
   char buf[128];
   const entry *e = t->ent;

@@ -531,7 +531,7 @@ static void test_tape_native_matches_interpreter(void **state) {
     roots[3] = pool[7];   /* time */
     bg_tape *t = bg_tape_compile(d, roots, NROOTS);
     assert_non_null(t);
-    assert_int_equal(bg_tape_is_native(t), want_native);
+    assert_int_equal(bg_tape_translate(t), want_native);
     double *w = malloc((bg_tape_work_size(t) + 1) * sizeof *w), o1[NROOTS], o2[NROOTS];
     for (int trial = 0; trial < 10; trial++) {
       double x[3], p[2], u[2], tm = urange(-3, 3);
@@ -562,7 +562,7 @@ static void test_tape_native_matches_interpreter(void **state) {
   big[2] = X(d, NBIG - 2);
   bg_tape *t = bg_tape_compile(d, big, 3);
   assert_non_null(t);
-  assert_int_equal(bg_tape_is_native(t), want_native);
+  assert_int_equal(bg_tape_translate(t), want_native);
   double *x = malloc(NBIG * sizeof *x), *p = malloc(NBIG * sizeof *p);
   double *w = malloc(bg_tape_work_size(t) * sizeof *w), o1[3], o2[3];
   for (int i = 0; i < NBIG; i++) {
