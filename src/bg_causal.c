@@ -93,15 +93,16 @@ static int propagate_node(scap *S, int n) {
     /* 0: exactly one bond brings the effort in; 1: exactly one bond brings the flow in,
     ** i.e. has its effort set by the junction. */
     int zero = nd->kind == BG_E_J0;
+    const int *jb = bg_jbonds(nd);
     int nspecial = 0, nfree = 0, free_b = -1, first = -1, second = -1;
     for (int k = 0; k < nd->njb; k++) {
-      bg_bond *bd = &m->bonds[nd->jbonds[k]];
+      bg_bond *bd = &m->bonds[jb[k]];
       if (bd->eside == BG_CAUSE_NONE) {
         nfree++;
-        free_b = nd->jbonds[k];
+        free_b = jb[k];
       } else if (zero ? receives_effort(bd, n) : sets_effort(bd, n)) {
-        if (nspecial == 0) first = nd->jbonds[k];
-        else if (nspecial == 1) second = nd->jbonds[k];
+        if (nspecial == 0) first = jb[k];
+        else if (nspecial == 1) second = jb[k];
         nspecial++;
       }
     }
@@ -116,20 +117,20 @@ static int propagate_node(scap *S, int n) {
     }
     if (nspecial == 1) {
       for (int k = 0; k < nd->njb && !rc; k++) {
-        int b = nd->jbonds[k];
+        int b = jb[k];
         if (m->bonds[b].eside == BG_CAUSE_NONE) assign(S, b, n, zero ? 1 : 0, &rc);
       }
     } else if (nfree == 1) {
       assign(S, free_b, n, zero ? 0 : 1, &rc);
     } else if (nfree == 0 && nd->njb > 0) {
-      return add_problem(m, 0, n, nd->jbonds[0], "causal conflict at %s '%s': no bond sets its %s",
+      return add_problem(m, 0, n, jb[0], "causal conflict at %s '%s': no bond sets its %s",
                          bg_ekind_synopsis(nd->kind), nd->name, zero ? "effort" : "flow");
     }
     return rc;
   }
   if (nd->kind == BG_E_TF || nd->kind == BG_E_MTF || nd->kind == BG_E_GY || nd->kind == BG_E_MGY) {
     int gy = nd->kind == BG_E_GY || nd->kind == BG_E_MGY;
-    int b1 = nd->port_bond[0], b2 = nd->port_bond[1];
+    int b1 = bg_ports(nd)[0], b2 = bg_ports(nd)[1];
     bg_bond *p1 = &m->bonds[b1], *p2 = &m->bonds[b2];
     if (p1->eside == BG_CAUSE_NONE && p2->eside == BG_CAUSE_NONE) return 0;
     int s1 = p1->eside != BG_CAUSE_NONE ? sets_effort(p1, n) : -1;
@@ -172,7 +173,7 @@ int bg_causality(bg_model *m) {
     int e = nd->kind == BG_E_SE || nd->kind == BG_E_MSE;
     int f = nd->kind == BG_E_SF || nd->kind == BG_E_MSF;
     if (!e && !f) continue;
-    int b = nd->port_bond[0];
+    int b = bg_ports(nd)[0];
     if (assign(&S, b, i, e, &rc)) {
       char bd[256];
       bond_desc(m, b, bd, sizeof bd);
@@ -190,7 +191,7 @@ int bg_causality(bg_model *m) {
     else if (nd->kind == BG_E_C || nd->kind == BG_E_CF) want = 1;
     else continue;
     for (int k = 0; k < nd->n && !rc; k++) {
-      int b = nd->port_bond[k];
+      int b = bg_ports(nd)[k];
       if (assign(&S, b, i, want, &rc)) {
         nd->derivative = 1;
         char bd[256];
@@ -216,7 +217,7 @@ int bg_causality(bg_model *m) {
     bg_node_t *nd = &m->nodes[i];
     if (nd->kind != BG_E_R && nd->kind != BG_E_RF) continue;
     for (int k = 0; k < nd->n && !rc; k++) {
-      int b = nd->port_bond[k];
+      int b = bg_ports(nd)[k];
       if (m->bonds[b].eside != BG_CAUSE_NONE) continue;
       assign(&S, b, i, 1, &rc);
       nd->arbitrary = 1;

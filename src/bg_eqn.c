@@ -94,15 +94,15 @@ static bg_ex node_signal(eqb *E, int n, int want_flow, const bg_loc *loc, const 
   if (nd->kind == BG_E_J1 || nd->kind == BG_E_J0) {
     /* the bond that brings the common variable in */
     for (int k = 0; k < nd->njb; k++) {
-      bg_bond *bd = &m->bonds[nd->jbonds[k]];
+      bg_bond *bd = &m->bonds[bg_jbonds(nd)[k]];
       int sets = (bd->eside == BG_CAUSE_TAIL && bd->tail == n) || (bd->eside == BG_CAUSE_HEAD && bd->head == n);
       if (nd->kind == BG_E_J1 && sets) {
         if (!want_flow) break;
-        return flw(E, nd->jbonds[k]);
+        return flw(E, bg_jbonds(nd)[k]);
       }
       if (nd->kind == BG_E_J0 && !sets) {
         if (want_flow) break;
-        return eff(E, nd->jbonds[k]);
+        return eff(E, bg_jbonds(nd)[k]);
       }
     }
     fail(E, BG_EMODEL, loc, "cannot sense the %s of %s: a 1-junction has a common flow, a 0-junction a common effort",
@@ -113,7 +113,7 @@ static bg_ex node_signal(eqb *E, int n, int want_flow, const bg_loc *loc, const 
     fail(E, BG_EMODEL, loc, "cannot sense '%s'%s", name, "");
     return BG_EX_NONE;
   }
-  int b = nd->port_bond[0];
+  int b = bg_ports(nd)[0];
   return want_flow ? flw(E, b) : eff(E, b);
 }
 
@@ -178,7 +178,7 @@ static bg_ex conv_sense(eqb *E, const bg_ax *a, bg_scope *s, const conv_ctx *cx)
     snprintf(base, sizeof base, "%.*s", dot ? (int)(dot - name) : 0, name);
     if (port > 0 && bg_scope_lookup(s, base, &y, 0) == 0 && y->kind == BG_SYM_NODE) {
       bg_node_t *nd = &E->m->nodes[y->index];
-      if (port > nd->n || !nd->port_bond) {
+      if (port > nd->n) {
         fail(E, BG_ENAME, &a->args[0]->loc, "'%s' has no port %s", base, dot + 1);
         return BG_EX_NONE;
       }
@@ -190,7 +190,7 @@ static bg_ex conv_sense(eqb *E, const bg_ax *a, bg_scope *s, const conv_ctx *cx)
         }
         return bg_dag_leaf(E->d, BG_OP_STATE, nd->state0 + port - 1);
       }
-      int b = nd->port_bond[port - 1];
+      int b = bg_ports(nd)[port - 1];
       return want_flow ? flw(E, b) : eff(E, b);
     }
     fail(E, BG_ENAME, &a->args[0]->loc, "%s() of unknown node or bond '%s'", fn, name);
@@ -531,33 +531,33 @@ static bg_ex effort_by(eqb *E, int n, int b) {
     case BG_E_RF: {
       bg_ex s = bg_dag_const(d, 0);
       for (int j = 0; j < nd->n; j++) {
-        int bj = nd->port_bond[j];
+        int bj = bg_ports(nd)[j];
         s = bg_dag_add(d, s, bg_dag_mul(d, matrix_entry(E, n, port - 1, j), sgn(E, sigma(m, bj, n, j + 1), flw(E, bj))));
       }
       return s;
     }
     case BG_E_TF: case BG_E_MTF: {
       bg_ex mod = law_ex(E, n, 0, BG_EX_NONE);
-      if (port == 1) return bg_dag_mul(d, mod, eff(E, nd->port_bond[1]));
-      return bg_dag_div(d, eff(E, nd->port_bond[0]), mod);
+      if (port == 1) return bg_dag_mul(d, mod, eff(E, bg_ports(nd)[1]));
+      return bg_dag_div(d, eff(E, bg_ports(nd)[0]), mod);
     }
     case BG_E_GY: case BG_E_MGY: {
       bg_ex mod = law_ex(E, n, 0, BG_EX_NONE);
-      int ob = nd->port_bond[port == 1 ? 1 : 0];
+      int ob = bg_ports(nd)[port == 1 ? 1 : 0];
       return bg_dag_mul(d, mod, sgn(E, sigma(m, ob, n, port == 1 ? 2 : 1), flw(E, ob)));
     }
     case BG_E_J0:
       for (int k = 0; k < nd->njb; k++) {
-        bg_bond *bd = &m->bonds[nd->jbonds[k]];
+        bg_bond *bd = &m->bonds[bg_jbonds(nd)[k]];
         int sets = (bd->eside == BG_CAUSE_TAIL && bd->tail == n) || (bd->eside == BG_CAUSE_HEAD && bd->head == n);
-        if (!sets) return eff(E, nd->jbonds[k]);
+        if (!sets) return eff(E, bg_jbonds(nd)[k]);
       }
       break;
     case BG_E_J1: {
       /* e_b = -s_b * sum_{i != b} s_i e_i, s = +1 into the junction */
       bg_ex s = bg_dag_const(d, 0);
       for (int k = 0; k < nd->njb; k++) {
-        int bi = nd->jbonds[k];
+        int bi = bg_jbonds(nd)[k];
         if (bi == b) continue;
         bg_ex e = eff(E, bi);
         s = m->bonds[bi].head == n ? bg_dag_add(d, s, e) : bg_dag_sub(d, s, e);
@@ -597,27 +597,27 @@ static bg_ex flow_by(eqb *E, int n, int b) {
     }
     case BG_E_TF: case BG_E_MTF: {
       bg_ex mod = law_ex(E, n, 0, BG_EX_NONE);
-      int ob = nd->port_bond[port == 1 ? 1 : 0];
+      int ob = bg_ports(nd)[port == 1 ? 1 : 0];
       double so = sigma(m, ob, n, port == 1 ? 2 : 1);
       bg_ex fo = sgn(E, so, flw(E, ob));   /* the other port's own flow */
       return sgn(E, sg, port == 2 ? bg_dag_mul(d, mod, fo) : bg_dag_div(d, fo, mod));
     }
     case BG_E_GY: case BG_E_MGY: {
       bg_ex mod = law_ex(E, n, 0, BG_EX_NONE);
-      int ob = nd->port_bond[port == 1 ? 1 : 0];
+      int ob = bg_ports(nd)[port == 1 ? 1 : 0];
       return sgn(E, sg, bg_dag_div(d, eff(E, ob), mod));
     }
     case BG_E_J1:
       for (int k = 0; k < nd->njb; k++) {
-        bg_bond *bd = &m->bonds[nd->jbonds[k]];
+        bg_bond *bd = &m->bonds[bg_jbonds(nd)[k]];
         int sets = (bd->eside == BG_CAUSE_TAIL && bd->tail == n) || (bd->eside == BG_CAUSE_HEAD && bd->head == n);
-        if (sets) return flw(E, nd->jbonds[k]);
+        if (sets) return flw(E, bg_jbonds(nd)[k]);
       }
       break;
     case BG_E_J0: {
       bg_ex s = bg_dag_const(d, 0);
       for (int k = 0; k < nd->njb; k++) {
-        int bi = nd->jbonds[k];
+        int bi = bg_jbonds(nd)[k];
         if (bi == b) continue;
         bg_ex f = flw(E, bi);
         s = m->bonds[bi].head == n ? bg_dag_add(d, s, f) : bg_dag_sub(d, s, f);
@@ -735,7 +735,7 @@ int bg_equations(bg_model *m) {
       deriv_refused(E, n);
       break;
     }
-    int b = nd->port_bond[0];
+    int b = bg_ports(nd)[0];
     E->zbond[E->nz] = b;
     E->znode[E->nz] = n;
     if (nd->kind == BG_E_I) E->e_memo[b] = bg_dag_leaf(d, BG_OP_UNKNOWN, E->nz);
@@ -747,7 +747,7 @@ int bg_equations(bg_model *m) {
     int n = m->xnode[k];
     bg_node_t *nd = &m->nodes[n];
     int port = m->xport[k] ? m->xport[k] : 1;
-    int b = nd->port_bond[port - 1];
+    int b = bg_ports(nd)[port - 1];
     if (nd->kind == BG_E_I || nd->kind == BG_E_IF) m->xdot[k] = eff(E, b);
     else m->xdot[k] = sgn(E, sigma(m, b, n, port), flw(E, b));
   }
@@ -767,18 +767,18 @@ int bg_equations(bg_model *m) {
     switch (nd->kind) {
       case BG_E_R: case BG_E_RF:
         for (int j = 0; j < nd->n; j++) {
-          int b = nd->port_bond[j];
+          int b = bg_ports(nd)[j];
           pd = bg_dag_add(d, pd, bg_dag_mul(d, eff(E, b), sgn(E, sigma(m, b, n, j + 1), flw(E, b))));
         }
         break;
       case BG_E_SE: case BG_E_SF: case BG_E_MSE: case BG_E_MSF: {
-        int b = nd->port_bond[0];
+        int b = bg_ports(nd)[0];
         ps = bg_dag_add(d, ps, bg_dag_mul(d, eff(E, b), sgn(E, sigma(m, b, n, 1), flw(E, b))));
         break;
       }
       case BG_E_I: {
         if (nd->derivative) {   /* m f^2 / 2, f set by the graph */
-          bg_ex f = flw(E, nd->port_bond[0]);
+          bg_ex f = flw(E, bg_ports(nd)[0]);
           stored = bg_dag_add(d, stored, bg_dag_mul(d, bg_dag_const(d, 0.5), bg_dag_mul(d, law_ex(E, n, 0, BG_EX_NONE), bg_dag_mul(d, f, f))));
           break;
         }
@@ -789,7 +789,7 @@ int bg_equations(bg_model *m) {
       }
       case BG_E_C: {
         if (nd->derivative) {   /* c e^2 / 2 = e^2 / (2 k), e set by the graph */
-          bg_ex e = eff(E, nd->port_bond[0]);
+          bg_ex e = eff(E, bg_ports(nd)[0]);
           bg_ex ee = bg_dag_mul(d, bg_dag_const(d, 0.5), bg_dag_mul(d, e, e));
           bg_ex par = law_ex(E, n, 0, BG_EX_NONE);
           stored = bg_dag_add(d, stored, nd->law == 'c' ? bg_dag_mul(d, ee, par) : bg_dag_div(d, ee, par));
@@ -805,7 +805,7 @@ int bg_equations(bg_model *m) {
       case BG_E_CF: case BG_E_IF:
         /* 1/2 x^T K x = 1/2 sum_k x_k e_k (C-field), 1/2 sum_k p_k f_k (I-field) */
         for (int j = 0; j < nd->n; j++) {
-          int b = nd->port_bond[j];
+          int b = bg_ports(nd)[j];
           bg_ex x = bg_dag_leaf(d, BG_OP_STATE, nd->state0 + j);
           bg_ex v = nd->kind == BG_E_CF ? effort_by(E, n, b) : ifield_flow(E, n, j + 1);
           stored = bg_dag_add(d, stored, bg_dag_mul(d, bg_dag_const(d, 0.5), bg_dag_mul(d, x, v)));

@@ -33,10 +33,12 @@ struct bg_dag {
   int *table;            /* hash slots: node id or -1 */
   int tcap;              /* power of two */
   int failed;
-  /* scratch for traversals, sized to scap nodes */
+  /* scratch for traversals, sized to scap nodes: one sparse block of zero pages */
+  void *scratch;
+  size_t scratch_bytes;
+  double *vmemo;
   unsigned *stamp;       /* stamp[i] == gen: memo[i] / vmemo[i] valid, or visited */
   int *memo;
-  double *vmemo;
   int *stack;
   int scap;
   unsigned gen;
@@ -130,10 +132,7 @@ void bg_dag_free(bg_dag *d) {
   bg_free(d->nodes);
   bg_free(d->mask);
   bg_free(d->table);
-  bg_free(d->stamp);
-  bg_free(d->memo);
-  bg_free(d->vmemo);
-  bg_free(d->stack);
+  bg_sparse_free(d->scratch, d->scratch_bytes);
   bg_free(d);
 }
 
@@ -215,10 +214,10 @@ static int grow_table(bg_dag *d) {
 static int grow_nodes(bg_dag *d) {
   if (d->cap >= MAX_NODES) return -1;
   int ncap = d->cap * 2;
-  bg_node *nn = bg_realloc(d->nodes, (size_t)ncap * sizeof *nn);
+  bg_node *nn = bg_resize(d->nodes, (size_t)d->cap * sizeof *nn, (size_t)ncap * sizeof *nn);
   if (!nn) return -1;
   d->nodes = nn;
-  unsigned char *nm = bg_realloc(d->mask, (size_t)ncap);
+  unsigned char *nm = bg_resize(d->mask, (size_t)d->cap, (size_t)ncap);
   if (!nm) return -1;
   d->mask = nm;
   d->cap = ncap;
@@ -447,24 +446,24 @@ bg_ex bg_dag_op(bg_dag *d, bg_op op, bg_ex a, bg_ex b, bg_ex c) {
 
 /* ---- traversal scratch ----------------------------------------------------------------- */
 
-/* Make the scratch arrays cover every current node and start a new generation. */
+/* Make the scratch arrays cover every current node and start a new generation.  Their contents
+** do not outlive a traversal, so growing them is a fresh block of zero pages, not a copy: a
+** traversal touches only the pages of the nodes it visits. */
 static int scratch_begin(bg_dag *d) {
   if (d->scap < d->n) {
-    int ncap = d->cap;
-    unsigned *st = bg_realloc(d->stamp, (size_t)ncap * sizeof *st);
-    if (!st) return -1;
-    memset(st + d->scap, 0, (size_t)(ncap - d->scap) * sizeof *st);
-    d->stamp = st;
-    int *me = bg_realloc(d->memo, (size_t)ncap * sizeof *me);
-    if (!me) return -1;
-    d->memo = me;
-    double *vm = bg_realloc(d->vmemo, (size_t)ncap * sizeof *vm);
-    if (!vm) return -1;
-    d->vmemo = vm;
-    int *sk = bg_realloc(d->stack, (size_t)ncap * sizeof *sk);
-    if (!sk) return -1;
-    d->stack = sk;
-    d->scap = ncap;
+    size_t ncap = (size_t)d->n + (size_t)d->n / 2;
+    size_t bytes = ncap * (sizeof *d->vmemo + sizeof *d->stamp + sizeof *d->memo + sizeof *d->stack);
+    bg_sparse_free(d->scratch, d->scratch_bytes);
+    d->scratch = bg_sparse_alloc(bytes);
+    d->scratch_bytes = d->scratch ? bytes : 0;
+    d->scap = 0;
+    d->gen = 0;
+    if (!d->scratch) return -1;
+    d->vmemo = d->scratch;
+    d->stamp = (unsigned *)(d->vmemo + ncap);
+    d->memo = (int *)(d->stamp + ncap);
+    d->stack = d->memo + ncap;
+    d->scap = (int)ncap;
   }
   if (++d->gen == 0) { /* wrapped: forget every old stamp */
     memset(d->stamp, 0, (size_t)d->scap * sizeof *d->stamp);

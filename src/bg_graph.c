@@ -32,7 +32,7 @@ int bg_grow(void **arr, int *cap, int need, size_t elem) {
   if (need <= *cap) return 0;
   int nc = *cap ? *cap * 2 : 8;
   while (nc < need) nc *= 2;
-  void *p = bg_realloc(*arr, (size_t)nc * elem);
+  void *p = bg_resize(*arr, (size_t)*cap * elem, (size_t)nc * elem);
   if (!p) return BG_ENOMEM;
   *arr = p;
   *cap = nc;
@@ -289,23 +289,36 @@ static int add_node(bg_model *m, bg_scope *s, bg_stmt *st) {
   n->loc = st->name_loc;
   n->scope = s;
   n->law = st->law;
-  n->law_ax = st->expr;
-  n->matrix = st->matrix;
+  if (ekinds[st->ekind].ports == -2) n->matrix = st->matrix;
+  else n->law_ax = st->expr;
   n->state0 = -1;
   int ports = ekinds[st->ekind].ports;
-  if (ports == -2) ports = st->rows;
+  if (ports == -2) ports = st->n;
   if (ports < 0) ports = 0;
   n->n = ports;
-  if (ports) {
+  if (ports > BG_NODE_SMALL) {
     n->port_bond = bg_malloc((size_t)ports * sizeof(int));
     if (!n->port_bond) {
       bg_free(n->name);
       return oom(m);
     }
-    for (int k = 0; k < ports; k++) n->port_bond[k] = -1;
   }
+  int *pb = bg_ports(n);
+  for (int k = 0; k < ports; k++) pb[k] = -1;
   m->nnodes++;
   return declare(m, s, st->name, BG_SYM_NODE, m->nnodes - 1, NULL, &st->name_loc);
+}
+
+/* Room for one more bond on junction nd: small[] first, then a block whose capacity is the
+** power of two at or above njb (so it needs no field of its own). */
+static int jbond_room(bg_node_t *nd) {
+  int n = nd->njb;
+  if (n < BG_NODE_SMALL || (n > BG_NODE_SMALL && (n & (n - 1)) != 0)) return 0;
+  int *nb = bg_realloc(nd->jbonds, 2 * (size_t)n * sizeof(int));
+  if (!nb) return BG_ENOMEM;
+  if (!nd->jbonds) memcpy(nb, nd->small, (size_t)n * sizeof(int));
+  nd->jbonds = nb;
+  return 0;
 }
 
 static bg_subsys *find_sub(bg_model *m, const char *name) {
@@ -359,7 +372,7 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
         const char *unit = t->unit;
         bg_loc loc = t->name_loc;
         if (use) {
-          for (int k = 0; k < use->nargs; k++)
+          for (int k = 0; k < use->n; k++)
             if (strcmp(use->args[k].name, t->name) == 0) {
               ax = use->args[k].value;
               axs = use_scope;
@@ -411,7 +424,7 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
     }
   }
   if (use) {   /* every argument must name a declared parameter */
-    for (int k = 0; k < use->nargs; k++) {
+    for (int k = 0; k < use->n; k++) {
       bg_sym *y = local(s, use->args[k].name, strlen(use->args[k].name));
       if (!y || y->kind != BG_SYM_PARAM)
         return bg_error(m, BG_ENAME, &use->args[k].loc, "subsystem '%s' has no parameter '%s'", use->target,
@@ -452,7 +465,7 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
   for (int i = 0; i < n; i++) {
     bg_stmt *t = &st[i];
     if (t->kind == BG_ST_BOND) {
-      for (int k = 0; k + 1 < t->nends; k++) {
+      for (int k = 0; k + 1 < t->n; k++) {
         bg_endpoint *e[2] = {&t->ends[k], &t->ends[k + 1]};
         int idx[2], port[2];
         for (int j = 0; j < 2; j++) {
@@ -480,8 +493,8 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
           bg_node_t *nd = &m->nodes[idx[j]];
           if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) {
             if (port[j]) return bg_error(m, BG_EMODEL, &e[j]->loc, "junction '%s' has no numbered ports", nd->name);
-            if (bg_grow((void **)&nd->jbonds, &nd->capjb, nd->njb + 1, sizeof(int))) return oom(m);
-            nd->jbonds[nd->njb++] = b;
+            if (jbond_room(nd)) return oom(m);
+            bg_jbonds(nd)[nd->njb++] = b;
             continue;
           }
           int p = port[j];
@@ -492,19 +505,19 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
             /* power in: first free port from 1; power out: first free from the last */
             if (j == 1) {
               for (int q = 1; q <= nd->n && !p; q++)
-                if (nd->port_bond[q - 1] < 0) p = q;
+                if (bg_ports(nd)[q - 1] < 0) p = q;
             } else {
               for (int q = nd->n; q >= 1 && !p; q--)
-                if (nd->port_bond[q - 1] < 0) p = q;
+                if (bg_ports(nd)[q - 1] < 0) p = q;
             }
             if (!p)
               return bg_error(m, BG_EMODEL, &e[j]->loc, "%s '%s' already has all its %d bond%s", bg_ekind_synopsis(nd->kind),
                               nd->name, nd->n, nd->n == 1 ? "" : "s");
           }
-          if (nd->port_bond[p - 1] >= 0)
+          if (bg_ports(nd)[p - 1] >= 0)
             return bg_error(m, BG_EMODEL, &e[j]->loc, "port %d of %s '%s' already has a bond", p, bg_ekind_synopsis(nd->kind),
                             nd->name);
-          nd->port_bond[p - 1] = b;
+          bg_ports(nd)[p - 1] = b;
           if (j == 0) bd->tail_port = p;
           else bd->head_port = p;
         }
@@ -533,7 +546,7 @@ static int reserve(bg_model *m, bg_scope *top, const bg_stmt *st, int n) {
   for (int i = 0; i < n; i++) {
     switch (st[i].kind) {
       case BG_ST_ELEM: ne++; nsym++; break;
-      case BG_ST_BOND: nb += st[i].nends > 1 ? st[i].nends - 1 : 0; nsym += st[i].label != NULL; break;
+      case BG_ST_BOND: nb += st[i].n > 1 ? st[i].n - 1 : 0; nsym += st[i].label != NULL; break;
       case BG_ST_PARAM: np++; nsym++; break;
       case BG_ST_INPUT: case BG_ST_OUTPUT: case BG_ST_USE: nsym++; break;
       default: break;
@@ -567,11 +580,14 @@ int bg_elaborate(bg_model *m) {
       continue;
     }
     for (int k = 0; k < nd->n; k++)
-      if (nd->port_bond[k] < 0) {
+      if (bg_ports(nd)[k] < 0) {
         if (nd->n == 1) return bg_error(m, BG_EMODEL, &nd->loc, "%s '%s' is not connected: it needs one bond", bg_ekind_synopsis(nd->kind), nd->name);
         return bg_error(m, BG_EMODEL, &nd->loc, "port %d of %s '%s' is not connected", k + 1, bg_ekind_synopsis(nd->kind), nd->name);
       }
   }
+  /* the statements are done with; what the graph uses of them lives in their arenas */
+  for (bg_source *s = m->sources; s; s = s->next) bg_stmts_release(&s->stmts, &s->nstmts);
+  for (int i = 0; i < m->nsubs; i++) bg_stmts_release(&m->subs[i]->stmts, &m->subs[i]->nstmts);
   m->elaborated = 1;
   return 0;
 }

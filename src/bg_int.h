@@ -32,15 +32,18 @@ int bg_error(bg_model *m, int status, const bg_loc *loc, const char *fmt, ...)
 
 typedef enum { AX_NUM, AX_NAME, AX_CALL, AX_BIN, AX_NEG } bg_ax_kind;
 
+/* Small fields first: 32 bytes and the operands, one arena allocation. */
 typedef struct bg_ax {
-  bg_ax_kind kind;
-  int depth;             /* height of the tree, bounded by the parser */
+  unsigned char kind;    /* bg_ax_kind */
+  unsigned char op;      /* AX_BIN: '+', '-', '*', '/', '^', '<', 'l' (<=), '>', 'g' (>=) */
+  unsigned char nargs;
+  unsigned short depth;  /* height of the tree, bounded by the parser */
   bg_loc loc;
-  double num;            /* AX_NUM */
-  char *name;            /* AX_NAME, AX_CALL (function name) */
-  int op;                /* AX_BIN: '+', '-', '*', '/', '^', '<', 'l' (<=), '>', 'g' (>=) */
-  struct bg_ax **args;   /* AX_CALL args, AX_BIN/AX_NEG operands */
-  int nargs;
+  union {
+    double num;          /* AX_NUM */
+    char *name;          /* AX_NAME, AX_CALL (function name) */
+  };
+  struct bg_ax *args[];  /* AX_CALL args, AX_BIN/AX_NEG operands */
 } bg_ax;
 
 typedef enum {
@@ -78,9 +81,9 @@ const char *bg_ekind_text(bg_ekind k);
 const char *bg_ekind_synopsis(bg_ekind k);
 
 typedef struct {
+  bg_loc loc;
   char *ref;     /* node reference as written, without the port suffix */
   int port;      /* explicit port number, 0 = none */
-  bg_loc loc;
 } bg_endpoint;
 
 typedef struct {
@@ -89,30 +92,31 @@ typedef struct {
   bg_loc loc;
 } bg_arg;
 
+/* One statement: the fields every kind has, then one union member per kind (72 bytes). */
 typedef struct bg_stmt {
-  bg_st_kind kind;
-  bg_loc loc;
-  char *name;          /* declared name, port name, import file, use: instance */
-  bg_loc name_loc;
-  /* param, input, output, init */
-  bg_ax *expr;
-  char *unit;          /* "" when absent */
-  bg_loc unit_loc;
-  /* element */
-  bg_ekind ekind;
-  char law;            /* 0 none, 'm','k','c','r','e','f','K','M','R' */
-  bg_loc law_loc;
-  bg_ax **matrix;      /* rows*cols entries, row-major */
-  int rows, cols;
-  /* bond */
-  char *label;
-  bg_endpoint *ends;
-  int nends;
-  /* port: target node; use: subsystem name */
-  char *target;
-  bg_loc target_loc;
-  bg_arg *args;
-  int nargs;
+  unsigned char kind;  /* bg_st_kind */
+  unsigned char ekind; /* element: bg_ekind */
+  char law;            /* element: 0 none, 'm','k','c','r','e','f','K','M','R' */
+  int n;               /* element: matrix size (rows = cols); bond: endpoints; use: arguments */
+  char *name;          /* declared name, port name, import file, use: instance; NULL for a bond */
+  bg_loc name_loc;     /* bond: of its label */
+  bg_ax *expr;         /* param, input, output, init: value; element: law (NULL for a matrix) */
+  union {
+    struct {           /* param, input, output */
+      char *unit;      /* "" when absent */
+      bg_loc unit_loc;
+    };
+    bg_ax **matrix;    /* element: n*n entries, row-major */
+    struct {           /* bond */
+      char *label;     /* NULL when unlabelled */
+      bg_endpoint *ends;
+    };
+    struct {           /* port: the node it exposes; use: the subsystem and its arguments */
+      char *target;
+      bg_loc target_loc;
+      bg_arg *args;
+    };
+  };
 } bg_stmt;
 
 typedef struct bg_subsys {
@@ -135,6 +139,9 @@ typedef struct bg_source {
 /* Parse src->text; appends subsystems to m.  Returns status (message in m). */
 int bg_parse_source(bg_model *m, bg_source *src);
 void bg_stmts_free(bg_stmt *s, int n);
+/* Release a list's statement array but keep its arena (names, expressions, endpoint arrays),
+** which the flat graph refers to: *s becomes an empty list, still freed by bg_stmts_free. */
+void bg_stmts_release(bg_stmt **s, int *n);
 
 /* ---- flat bond graph ------------------------------------------------------------------------ */
 
@@ -198,24 +205,34 @@ typedef struct {
   bg_ex ex;
 } bg_output;
 
+/* A node of the flat graph.  Its bonds (per port for elements and fields, attached bonds for
+** junctions) are kept in small[] while they fit, else in a block of their own (port_bond,
+** jbonds); bg_ports() and bg_jbonds() give the array either way. */
+#define BG_NODE_SMALL 4
 typedef struct {
-  bg_ekind kind;
+  unsigned char kind;    /* bg_ekind */
+  char law;
+  unsigned char derivative;  /* storage in derivative causality */
+  unsigned char arbitrary;   /* R given arbitrary causality */
+  int n;                 /* ports (fields: matrix size) */
+  int njb;               /* junctions: attached bonds */
+  int state0;            /* first state index, -1 if none */
   char *name;            /* flattened */
   bg_loc loc;
   bg_scope *scope;       /* where its law is resolved */
-  char law;
-  bg_ax *law_ax;
-  bg_ax **matrix;
-  int n;                 /* ports (fields: matrix size) */
-  int *port_bond;        /* per port: bond index, -1 free (elements, fields) */
-  int *jbonds;           /* junctions: attached bonds */
-  int njb, capjb;
-  int state0;            /* first state index, -1 if none */
+  union {
+    bg_ax *law_ax;       /* elements */
+    bg_ax **matrix;      /* fields: n*n entries */
+  };
+  int *port_bond;        /* per port: bond index, -1 free; NULL while in small[] */
+  int *jbonds;           /* junctions: attached bonds; NULL while in small[] */
   bg_ax *init_ax;        /* init statement, NULL = 0 */
   bg_scope *init_scope;
-  int derivative;        /* storage in derivative causality */
-  int arbitrary;         /* R given arbitrary causality */
+  int small[BG_NODE_SMALL];
 } bg_node_t;
+
+static inline int *bg_ports(bg_node_t *nd) { return nd->port_bond ? nd->port_bond : nd->small; }
+static inline int *bg_jbonds(bg_node_t *nd) { return nd->jbonds ? nd->jbonds : nd->small; }
 
 typedef enum { BG_CAUSE_NONE = 0, BG_CAUSE_TAIL = 1, BG_CAUSE_HEAD = 2 } bg_cause;
 
@@ -224,8 +241,8 @@ typedef struct {
   int tail_port, head_port;  /* 1-based port on a two-port/field, 0 on junctions/one-ports */
   char *label;
   bg_loc loc;
-  bg_cause eside;        /* which end sets the effort */
-  int conflict;          /* causal conflict was found at this bond */
+  unsigned char eside;   /* bg_cause: which end sets the effort */
+  unsigned char conflict;    /* causal conflict was found at this bond */
   int loop_var;          /* index of the algebraic unknown on its flow, -1 none */
 } bg_bond;
 

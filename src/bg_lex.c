@@ -133,17 +133,18 @@ void bg_lex_next(bg_lexer *lx) {
   lx->p = p + 1;
 }
 
-char *bg_lex_rest_of_line(bg_lexer *lx) {
+const char *bg_lex_rest_of_line(bg_lexer *lx, size_t *len) {
   const char *s = lx->tok.start;
-  if (lx->tok.kind == TK_NEWLINE || lx->tok.kind == TK_EOF) return bg_strdup("");
+  *len = 0;
+  if (lx->tok.kind == TK_NEWLINE || lx->tok.kind == TK_EOF) return s;
   if (lx->tok.kind == TK_STRING) s--;   /* keep the quote for error messages */
   const char *e = s;
   while (*e && *e != '\n' && *e != '#') e++;
   const char *t = e;
   while (t > s && (t[-1] == ' ' || t[-1] == '\t' || t[-1] == '\r')) t--;
-  char *r = bg_strndup(s, (size_t)(t - s));
+  *len = (size_t)(t - s);
   lx->p = e;
   lx->paren = 0;
   bg_lex_next(lx);
-  return r;
+  return s;
 }

@@ -35,8 +35,8 @@ typedef struct {
 
 void bg_lex_init(bg_lexer *lx, const char *file, const char *text);
 void bg_lex_next(bg_lexer *lx);    /* advance lx->tok */
-/* The raw rest of the current line from the current token (comment stripped, trimmed);
-** advances to the newline. */
-char *bg_lex_rest_of_line(bg_lexer *lx);
+/* The raw rest of the current line from the current token (comment stripped, trimmed), as a
+** span of the source text: returns its start and sets *len; advances to the newline. */
+const char *bg_lex_rest_of_line(bg_lexer *lx, size_t *len);
 
 #endif

@@ -4,7 +4,8 @@
 ** Every allocation in the engine (and in the ctba application) goes through these calls, so a
 ** test can make the N-th allocation fail and check that every public entry point reports
 ** BG_ENOMEM cleanly (the out-of-memory loop that SQLite and Lua run).  bg_free accepts NULL.
-** Objects allocated and freed together in large numbers go to an arena (below).
+** Objects allocated and freed together in large numbers go to an arena (below).  Blocks of
+** 1 MiB and more are placed for transparent huge pages where the system has them (bg_mem.c).
 */
 #ifndef BG_MEM_H
 #define BG_MEM_H
@@ -15,16 +16,29 @@ void *bg_malloc(size_t n);
 void *bg_calloc(size_t count, size_t size);
 void *bg_realloc(void *p, size_t n);
 void bg_free(void *p);
+/* As bg_realloc, for a caller that knows the block's current size old_n: a block that grows to
+** 1 MiB or more moves to a large block (huge pages) instead of staying where it was. */
+void *bg_resize(void *p, size_t old_n, size_t n);
 char *bg_strdup(const char *s);
 char *bg_strndup(const char *s, size_t n);
+
+/* Zeroed memory for arrays used sparsely: a page costs nothing until it is touched (an
+** anonymous mapping where the system has one, else calloc).  Counted by the failure hook;
+** release with bg_sparse_free and the same size (accepts NULL). */
+void *bg_sparse_alloc(size_t n);
+void bg_sparse_free(void *p, size_t n);
 
 /* Arena: a bump allocator for many small objects that die together (the parser's statements
 ** and expression trees).  Blocks come from bg_malloc, so the failure hook reaches them; an
 ** arena starts as NULL, grows by itself, and bg_arena_free releases it whole (accepts NULL).
-** Memory is aligned for any object and not zeroed.  NULL on allocation failure. */
+** bg_arena_alloc's memory is aligned for any object, bg_arena_strndup's strings are packed
+** without alignment; neither is zeroed.  NULL on allocation failure.  bg_arena_reserve makes
+** room for n more bytes in one block, so a caller that knows its size up front gets one large
+** block instead of a chain of growing ones (0 ok, -1 out of memory). */
 typedef struct bg_arena bg_arena;
 void *bg_arena_alloc(bg_arena **a, size_t n);
 char *bg_arena_strndup(bg_arena **a, const char *s, size_t n);
+int bg_arena_reserve(bg_arena **a, size_t n);
 void bg_arena_free(bg_arena *a);
 
 /* Test hook: fail the allocation that comes n allocations from now (n = 1: the next one) and

@@ -9,7 +9,9 @@
 ** Memory: each statement list (a source's top level, a subsystem's body) is one array behind a
 ** small header that owns an arena; every name, expression node and endpoint/argument/matrix
 ** array of that list's statements comes from the arena, so a list is two frees however large
-** (bg_stmts_free).  The top-level array is sized once from the line count.
+** (bg_stmts_free).  The top-level array is sized once from the line count.  Once the graph is
+** built the arrays themselves are released (bg_stmts_release); the arenas stay, since the graph
+** points into them.
 */
 #include "bg_lex.h"
 
@@ -108,13 +110,10 @@ static bg_ax *ax_new(bg_parser *P, bg_ax_kind k, bg_loc loc, int nargs) {
   bg_ax *e = bg_arena_alloc(P->ar, sizeof *e + (size_t)nargs * sizeof *e->args);
   if (!e) goto oom;
   memset(e, 0, sizeof *e);
-  e->kind = k;
+  e->kind = (unsigned char)k;
   e->loc = loc;
-  e->nargs = nargs;
-  if (nargs) {
-    e->args = (bg_ax **)(e + 1);
-    for (int i = 0; i < nargs; i++) e->args[i] = NULL;
-  }
+  e->nargs = (unsigned char)nargs;
+  for (int i = 0; i < nargs; i++) e->args[i] = NULL;
   return e;
 oom:
   if (P->status == 0) P->status = bg_error(P->m, BG_ENOMEM, NULL, "out of memory");
@@ -165,8 +164,8 @@ static bg_ax *primary(bg_parser *P) {
     if (!e) return NULL;
     e->name = name;
     memcpy(e->args, args, (size_t)n * sizeof *args);
-    for (int i = 0; i < n; i++)
-      if (args[i]->depth + 1 > e->depth) e->depth = args[i]->depth + 1;
+    for (int i = 0; i < n; i++)   /* at most BG_MAX_DEPTH + BG_MAX_NEST: fits the field */
+      if (args[i]->depth + 1 > e->depth) e->depth = (unsigned short)(args[i]->depth + 1);
     return e;
   }
   if (is_op(P, '(')) {
@@ -195,10 +194,10 @@ static bg_ax *binary(bg_parser *P, int op, bg_loc loc, bg_ax *a, bg_ax *b) {
   }
   bg_ax *e = ax_new(P, AX_BIN, loc, 2);
   if (!e) return NULL;
-  e->op = op;
+  e->op = (unsigned char)op;
   e->args[0] = a;
   e->args[1] = b;
-  e->depth = depth;
+  e->depth = (unsigned short)depth;
   return e;
 }
 
@@ -241,7 +240,7 @@ static bg_ax *unary_rule(bg_parser *P) {
     bg_ax *e = ax_new(P, AX_NEG, loc, 1);
     if (!e) return NULL;
     e->args[0] = a;
-    e->depth = a->depth + 1;
+    e->depth = (unsigned short)(a->depth + 1);
     return e;
   }
   return power(P);
@@ -302,7 +301,7 @@ static int vec_reserve(stmt_vec *sv, int need) {
   int nc = sv->cap ? sv->cap * 2 : 8;
   while (nc < need) nc *= 2;
   list_hdr *h = sv->v ? (list_hdr *)sv->v - 1 : NULL;
-  list_hdr *nh = bg_realloc(h, sizeof *nh + (size_t)nc * sizeof *sv->v);
+  list_hdr *nh = bg_resize(h, h ? sizeof *nh + (size_t)sv->cap * sizeof *sv->v : 0, sizeof *nh + (size_t)nc * sizeof *sv->v);
   if (!nh) return -1;
   nh->arena = NULL;
   sv->v = (bg_stmt *)(nh + 1);
@@ -341,7 +340,6 @@ static bg_stmt *push_stmt(bg_parser *P, stmt_vec *sv) {
   }
   bg_stmt *s = &sv->v[sv->n++];
   memset(s, 0, sizeof *s);
-  s->loc = TOK.loc;
   return s;
 }
 
@@ -353,24 +351,35 @@ void bg_stmts_free(bg_stmt *s, int n) {
   bg_free(h);
 }
 
+void bg_stmts_release(bg_stmt **s, int *n) {
+  if (!*s) return;
+  list_hdr *h = (list_hdr *)*s - 1;
+  list_hdr *nh = bg_malloc(sizeof *nh);
+  if (!nh) return;   /* the statements stay: they are freed with the model */
+  nh->arena = h->arena;
+  bg_free(h);
+  *s = (bg_stmt *)(nh + 1);
+  *n = 0;
+}
+
 /* valued := NAME '=' expr [UNIT...]      (param, input, output, init) */
 static int stmt_valued(bg_parser *P, bg_stmt *s, int with_unit) {
   if (need_name(P, "a name", &s->name, &s->name_loc)) return P->status;
   if (expect_op(P, '=', "after the name")) return P->status;
   s->expr = expr(P);
   if (!s->expr) return P->status;
-  s->unit_loc = TOK.loc;
   if (with_unit) {
-    char *u = bg_lex_rest_of_line(&P->lx);
-    s->unit = u ? bg_arena_strndup(P->ar, u, strlen(u)) : NULL;
-    bg_free(u);
+    s->unit_loc = TOK.loc;
+    size_t len;
+    const char *u = bg_lex_rest_of_line(&P->lx, &len);
+    s->unit = len ? bg_arena_strndup(P->ar, u, len) : "";
     if (!s->unit) return poom(P);
   }
   return end_of_stmt(P);
 }
 
 /* matrix := '[' expr {',' expr} {(';' | NEWLINE) expr {',' expr}} ']' */
-static int matrix(bg_parser *P, bg_stmt *s) {
+static int matrix(bg_parser *P, bg_stmt *s, const bg_loc *law_loc) {
   bg_loc open = TOK.loc;
   bg_lex_next(&P->lx);   /* '[' */
   int cap = 0, n = 0, rows = 0, cols = -1, in_row = 0;
@@ -391,8 +400,6 @@ static int matrix(bg_parser *P, bg_stmt *s) {
     if (!e) return P->status;
     if (arena_grow(P, (void **)&s->matrix, &cap, n + 1, sizeof *s->matrix)) return poom(P);
     s->matrix[n++] = e;
-    s->rows = 1;     /* provisional, so bg_stmts_free releases every entry on an error */
-    s->cols = n;
     in_row++;
     if (is_op(P, ',')) bg_lex_next(&P->lx);
   }
@@ -403,9 +410,12 @@ static int matrix(bg_parser *P, bg_stmt *s) {
     rows++;
   }
   bg_lex_next(&P->lx);   /* ']' */
-  s->rows = rows;
-  s->cols = cols < 0 ? 0 : cols;
-  if (s->rows * s->cols != n) return perr(P, &open, "malformed matrix");
+  if (cols < 0) cols = 0;
+  if (rows * cols != n) return perr(P, &open, "malformed matrix");
+  if (rows != cols || rows == 0)
+    return perr(P, law_loc, "matrix of %s '%s' must be square, got %d x %d", bg_ekind_synopsis(s->ekind), s->name,
+                rows, cols);
+  s->n = rows;
   return 0;
 }
 
@@ -446,7 +456,7 @@ static const char *law_keys(bg_ekind k) {
 static int stmt_element(bg_parser *P, bg_stmt *s, int kind) {
   char nb[64];
   s->kind = BG_ST_ELEM;
-  s->ekind = (bg_ekind)kind;
+  s->ekind = (unsigned char)kind;
   bg_lex_next(&P->lx);
   if (need_name(P, "an element name", &s->name, &s->name_loc)) return P->status;
   const char *keys = law_keys(s->ekind);
@@ -470,16 +480,13 @@ static int stmt_element(bg_parser *P, bg_stmt *s, int kind) {
                 allowed, near(P, nb, sizeof nb));
   }
   s->law = TOK.start[0];
-  s->law_loc = TOK.loc;
+  bg_loc law_loc = TOK.loc;
   bg_lex_next(&P->lx);
   if (expect_op(P, '=', "after the law keyword")) return P->status;
   if (s->law == 'K' || s->law == 'M' || s->law == 'R') {
     if (!is_op(P, '[')) return perr(P, &TOK.loc, "expected a matrix '[...]' for %s '%s' near %s",
                                     bg_ekind_synopsis(s->ekind), s->name, near(P, nb, sizeof nb));
-    if (matrix(P, s)) return P->status;
-    if (s->rows != s->cols || s->rows == 0)
-      return perr(P, &s->law_loc, "matrix of %s '%s' must be square, got %d x %d", bg_ekind_synopsis(s->ekind),
-                  s->name, s->rows, s->cols);
+    if (matrix(P, s, &law_loc)) return P->status;
   } else {
     s->expr = expr(P);
     if (!s->expr) return P->status;
@@ -518,18 +525,25 @@ static int stmt_bond(bg_parser *P, bg_stmt *s) {
   char nb[64];
   s->kind = BG_ST_BOND;
   bg_lex_next(&P->lx);
-  int cap = 0;
+  bg_endpoint buf[8], *ends = buf;   /* collected here, stored at their exact count */
+  int cap = 8, n = 0;
   for (;;) {
-    if (arena_grow(P, (void **)&s->ends, &cap, s->nends + 1, sizeof *s->ends)) return poom(P);
-    bg_endpoint *ep = &s->ends[s->nends];
+    if (n == cap) {
+      bg_endpoint *more = bg_arena_alloc(P->ar, 2 * (size_t)cap * sizeof *more);
+      if (!more) return poom(P);
+      memcpy(more, ends, (size_t)n * sizeof *ends);
+      ends = more;
+      cap *= 2;
+    }
+    bg_endpoint *ep = &ends[n];
     memset(ep, 0, sizeof *ep);
     if (endpoint(P, ep)) return P->status;
-    s->nends++;
-    if (s->nends == 1 && is_op(P, ':') && !s->label) {
+    n++;
+    if (n == 1 && is_op(P, ':') && !s->label) {
       if (ep->port) return perr(P, &ep->loc, "a bond label cannot contain a port number");
       s->label = ep->ref;
       s->name_loc = ep->loc;
-      s->nends = 0;
+      n = 0;
       bg_lex_next(&P->lx);
       continue;
     }
@@ -539,8 +553,15 @@ static int stmt_bond(bg_parser *P, bg_stmt *s) {
     }
     break;
   }
-  if (s->nends < 2) return perr(P, &TOK.loc, "expected '->' in the bond near %s", near(P, nb, sizeof nb));
-  if (s->label && s->nends > 2) return perr(P, &s->name_loc, "a labelled bond joins exactly two nodes");
+  if (n < 2) return perr(P, &TOK.loc, "expected '->' in the bond near %s", near(P, nb, sizeof nb));
+  if (s->label && n > 2) return perr(P, &s->name_loc, "a labelled bond joins exactly two nodes");
+  if (ends == buf) {
+    ends = bg_arena_alloc(P->ar, (size_t)n * sizeof *ends);
+    if (!ends) return poom(P);
+    memcpy(ends, buf, (size_t)n * sizeof *ends);
+  }
+  s->ends = ends;
+  s->n = n;
   return end_of_stmt(P);
 }
 
@@ -555,11 +576,11 @@ static int stmt_use(bg_parser *P, bg_stmt *s) {
     bg_lex_next(&P->lx);
     int cap = 0;
     while (!is_op(P, ')')) {
-      if (arena_grow(P, (void **)&s->args, &cap, s->nargs + 1, sizeof *s->args)) return poom(P);
-      bg_arg *a = &s->args[s->nargs];
+      if (arena_grow(P, (void **)&s->args, &cap, s->n + 1, sizeof *s->args)) return poom(P);
+      bg_arg *a = &s->args[s->n];
       memset(a, 0, sizeof *a);
       if (need_name(P, "a parameter name", &a->name, &a->loc)) return P->status;
-      s->nargs++;
+      s->n++;
       if (expect_op(P, '=', "after the parameter name")) return P->status;
       a->value = expr(P);
       if (!a->value) return P->status;
