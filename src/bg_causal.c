@@ -260,7 +260,7 @@ int bg_causality(bg_model *m) {
     nd->state0 = k;
     for (int j = 0; j < cnt; j++) {
       size_t len = strlen(nd->name);
-      char *nm = bg_malloc(len + 16); /* "p_" NAME ".PORT" */
+      char *nm = bg_arena_alloc(&m->names, len + 16); /* "p_" NAME ".PORT" */
       if (nm) {
         nm[0] = isp ? 'p' : 'q';
         nm[1] = '_';

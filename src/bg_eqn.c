@@ -696,6 +696,9 @@ int bg_equations(bg_model *m) {
   E->m = m;
   int nb = m->nbonds, nx = m->nx;
   m->dag = bg_dag_new();
+  /* about three nodes a bond, and half as many again when the model hoists parameter-only
+  ** subexpressions: reserving them spares the table's rehashing */
+  if (m->dag && nb > 1000 && nb < (1 << 24)) (void)bg_dag_reserve(m->dag, 5 * nb);
   E->d = m->dag;
   E->e_memo = bg_malloc(((size_t)nb + 1) * sizeof(bg_ex));
   E->f_memo = bg_malloc(((size_t)nb + 1) * sizeof(bg_ex));

@@ -26,11 +26,18 @@
 
 #define MAX_NODES (1 << 28)   /* frames pack (node << 2 | operand) into an int */
 
+/* A table slot keeps the hash beside the id, so a probe compares nodes only on a hash match
+** (a node is a cache miss in a large DAG; the slot array is read in order). */
+typedef struct {
+  int32_t id;
+  uint32_t hash;
+} bg_slot;
+
 struct bg_dag {
   bg_node *nodes;
   unsigned char *mask;   /* leaf kinds each node depends on: bit (1 << op) */
   int n, cap;
-  int *table;            /* hash slots: node id or -1 */
+  bg_slot *table;        /* hash slots: node id or -1, and the node's hash */
   int tcap;              /* power of two */
   int failed;
   /* scratch for traversals, sized to scap nodes: one sparse block of zero pages */
@@ -123,7 +130,7 @@ bg_dag *bg_dag_new(void) {
     bg_dag_free(d);
     return NULL;
   }
-  for (int i = 0; i < d->tcap; i++) d->table[i] = -1;
+  for (int i = 0; i < d->tcap; i++) d->table[i].id = -1;
   return d;
 }
 
@@ -155,8 +162,14 @@ static uint64_t dbits(double v) {
   return u;
 }
 
-/* Three independent multiplies (they run in parallel) and one final mix. */
+/* Three independent multiplies (they run in parallel) and one final mix.  For a commutative op
+** the two operands are hashed in order of id, so a op b and b op a share a probe sequence. */
 static uint32_t hash_key(bg_op op, bg_ex a, bg_ex b, bg_ex c, double value, int index) {
+  if (is_commutative(op) && b < a) {
+    bg_ex t = a;
+    a = b;
+    b = t;
+  }
   uint64_t ab = (uint64_t)(uint32_t)a << 32 | (uint32_t)b;
   uint64_t ci = (uint64_t)(uint32_t)c << 32 | (uint32_t)index;
   uint64_t h = ab * 0x9E3779B97F4A7C15u ^ ci * 0xC2B2AE3D27D4EB4Fu ^
@@ -167,10 +180,6 @@ static uint32_t hash_key(bg_op op, bg_ex a, bg_ex b, bg_ex c, double value, int 
   return (uint32_t)h;
 }
 
-static uint32_t hash_node(const bg_node *n) {
-  return hash_key(n->op, n->a, n->b, n->c, n->value, n->index);
-}
-
 static int same(const bg_node *n, bg_op op, bg_ex a, bg_ex b, bg_ex c, uint64_t vbits, int index) {
   return n->op == op && n->a == a && n->b == b && n->c == c && n->index == index &&
          dbits(n->value) == vbits;
@@ -178,13 +187,13 @@ static int same(const bg_node *n, bg_op op, bg_ex a, bg_ex b, bg_ex c, uint64_t 
 
 /* Slot of the key in the table: the slot holding it, or the empty slot where it belongs. */
 static int find_slot(const bg_dag *d, bg_op op, bg_ex a, bg_ex b, bg_ex c, double value,
-                     int index) {
+                     int index, uint32_t h) {
   uint64_t vb = dbits(value);
   uint32_t m = (uint32_t)d->tcap - 1;
-  uint32_t i = hash_key(op, a, b, c, value, index) & m;
+  uint32_t i = h & m;
   for (;;) {
-    int id = d->table[i];
-    if (id < 0 || same(&d->nodes[id], op, a, b, c, vb, index)) return (int)i;
+    int id = d->table[i].id;
+    if (id < 0 || (d->table[i].hash == h && same(&d->nodes[id], op, a, b, c, vb, index))) return (int)i;
     i = (i + 1) & m;
   }
 }
@@ -196,14 +205,15 @@ static int fail(bg_dag *d) {
 
 static int grow_table(bg_dag *d) {
   int ncap = d->tcap * 2;
-  int *nt = bg_malloc((size_t)ncap * sizeof *nt);
+  bg_slot *nt = bg_resize(NULL, 0, (size_t)ncap * sizeof *nt);
   if (!nt) return -1;
-  for (int i = 0; i < ncap; i++) nt[i] = -1;
+  for (int i = 0; i < ncap; i++) nt[i].id = -1;
   uint32_t m = (uint32_t)ncap - 1;
-  for (int id = 0; id < d->n; id++) {
-    uint32_t i = hash_node(&d->nodes[id]) & m;
-    while (nt[i] >= 0) i = (i + 1) & m;
-    nt[i] = id;
+  for (int i = 0; i < d->tcap; i++) { /* the old slots carry the hashes */
+    if (d->table[i].id < 0) continue;
+    uint32_t k = d->table[i].hash & m;
+    while (nt[k].id >= 0) k = (k + 1) & m;
+    nt[k] = d->table[i];
   }
   bg_free(d->table);
   d->table = nt;
@@ -224,15 +234,26 @@ static int grow_nodes(bg_dag *d) {
   return 0;
 }
 
+int bg_dag_reserve(bg_dag *d, int n) {
+  if (!d || d->failed) return -1;
+  if (n > MAX_NODES) n = MAX_NODES;
+  while (d->cap < n)
+    if (grow_nodes(d) != 0) return -1;
+  while (d->tcap < 2 * n)
+    if (grow_table(d) != 0) return -1;
+  return 0;
+}
+
 /* The node (op, a, b, c, value, index), created if new.  No simplification here. */
 static bg_ex intern(bg_dag *d, bg_op op, bg_ex a, bg_ex b, bg_ex c, double value, int index) {
   if (d->failed) return BG_EX_NONE;
-  int s = find_slot(d, op, a, b, c, value, index);
-  if (d->table[s] >= 0) return d->table[s];
+  uint32_t h = hash_key(op, a, b, c, value, index);
+  int s = find_slot(d, op, a, b, c, value, index, h);
+  if (d->table[s].id >= 0) return d->table[s].id;
   if (d->n >= d->cap && grow_nodes(d) != 0) return fail(d);
   if (2 * (d->n + 1) > d->tcap) {
     if (grow_table(d) != 0) return fail(d);
-    s = find_slot(d, op, a, b, c, value, index);
+    s = find_slot(d, op, a, b, c, value, index, h);
   }
   int id = d->n++;
   bg_node *n = &d->nodes[id];
@@ -247,15 +268,21 @@ static bg_ex intern(bg_dag *d, bg_op op, bg_ex a, bg_ex b, bg_ex c, double value
   if (b >= 0) m |= d->mask[b];
   if (c >= 0) m |= d->mask[c];
   d->mask[id] = m;
-  d->table[s] = id;
+  d->table[s].id = id;
+  d->table[s].hash = h;
   return id;
 }
 
 /* Commutative ops: b op a is the same node as a op b; the order first built is kept. */
 static bg_ex intern2(bg_dag *d, bg_op op, bg_ex a, bg_ex b) {
   if (is_commutative(op) && a != b && !d->failed) {
-    int s = find_slot(d, op, b, a, BG_EX_NONE, 0.0, 0);
-    if (d->table[s] >= 0) return d->table[s];
+    uint32_t h = hash_key(op, a, b, BG_EX_NONE, 0.0, 0), m = (uint32_t)d->tcap - 1;
+    for (uint32_t i = h & m; d->table[i].id >= 0; i = (i + 1) & m) {
+      const bg_node *n = &d->nodes[d->table[i].id];
+      if (d->table[i].hash == h && n->op == op && n->c == BG_EX_NONE &&
+          ((n->a == a && n->b == b) || (n->a == b && n->b == a)))
+        return d->table[i].id;
+    }
   }
   return intern(d, op, a, b, BG_EX_NONE, 0.0, 0);
 }

@@ -82,6 +82,9 @@ typedef const char *(*bg_leaf_namer)(void *ud, bg_op op, int index);
 typedef enum { BG_STYLE_PLAIN, BG_STYLE_LATEX, BG_STYLE_C } bg_print_style;
 
 bg_dag *bg_dag_new(void);             /* NULL on allocation failure; free with bg_dag_free */
+/* Room for n nodes without regrowing (a hint: the DAG grows past it as needed).  -1 when out of
+** memory (the DAG is unchanged). */
+int bg_dag_reserve(bg_dag *d, int n);
 void bg_dag_free(bg_dag *d);          /* accepts NULL */
 int bg_dag_failed(const bg_dag *d);   /* nonzero once any allocation has failed */
 int bg_dag_size(const bg_dag *d);     /* number of nodes */

@@ -74,10 +74,11 @@ static unsigned name_hash(const char *s, size_t len) {
 
 static bg_sym *local(bg_scope *s, const char *name, size_t len) {
   if (!s->hcap) return NULL;
-  unsigned mask = (unsigned)s->hcap - 1;
-  for (unsigned h = name_hash(name, len) & mask;; h = (h + 1) & mask) {
-    int k = s->hash[h];
+  unsigned mask = (unsigned)s->hcap - 1, hv = name_hash(name, len);
+  for (unsigned h = hv & mask;; h = (h + 1) & mask) {
+    int k = s->hash[h].k;
     if (!k) return NULL;
+    if (s->hash[h].hash != hv) continue;
     bg_sym *y = &s->syms[k - 1];
     if (strncmp(y->name, name, len) == 0 && y->name[len] == 0) return y;
   }
@@ -85,17 +86,18 @@ static bg_sym *local(bg_scope *s, const char *name, size_t len) {
 
 /* (Re)build the hash index with capacity cap (a power of two above 2 nsyms). */
 static int rehash(bg_scope *s, int cap) {
-  int *h = bg_calloc((size_t)cap, sizeof(int));
+  bg_symslot *h = bg_calloc((size_t)cap, sizeof *h);
   if (!h) return BG_ENOMEM;
+  unsigned mask = (unsigned)cap - 1;
+  for (int i = 0; i < s->hcap; i++) { /* the old slots carry the hashes */
+    if (!s->hash[i].k) continue;
+    unsigned k = s->hash[i].hash & mask;
+    while (h[k].k) k = (k + 1) & mask;
+    h[k] = s->hash[i];
+  }
   bg_free(s->hash);
   s->hash = h;
   s->hcap = cap;
-  unsigned mask = (unsigned)cap - 1;
-  for (int i = 0; i < s->nsyms; i++) {
-    unsigned k = name_hash(s->syms[i].name, strlen(s->syms[i].name)) & mask;
-    while (h[k]) k = (k + 1) & mask;
-    h[k] = i + 1;
-  }
   return 0;
 }
 
@@ -108,23 +110,20 @@ static int declare(bg_model *m, bg_scope *s, const char *name, bg_sym_kind kind,
                     s->def ? "subsystem" : "model");
   if (bg_grow((void **)&s->syms, &s->capsyms, s->nsyms + 1, sizeof *s->syms)) return oom(m);
   bg_sym *y = &s->syms[s->nsyms];
-  y->name = bg_strdup(name);
+  y->name = bg_arena_strndup(&m->names, name, len);
   if (!y->name) return oom(m);
   y->kind = kind;
   y->index = index;
   y->scope = inst;
   s->nsyms++;
-  if (2 * s->nsyms > s->hcap) {
-    if (rehash(s, s->hcap ? 2 * s->hcap : 16)) {
-      s->nsyms--;
-      bg_free(y->name);
-      return oom(m);
-    }
-    return 0;
+  if (2 * s->nsyms > s->hcap && rehash(s, s->hcap ? 2 * s->hcap : 16)) {
+    s->nsyms--;
+    return oom(m);
   }
-  unsigned mask = (unsigned)s->hcap - 1, k = name_hash(name, len) & mask;
-  while (s->hash[k]) k = (k + 1) & mask;
-  s->hash[k] = s->nsyms;
+  unsigned mask = (unsigned)s->hcap - 1, hv = name_hash(name, len), k = hv & mask;
+  while (s->hash[k].k) k = (k + 1) & mask;
+  s->hash[k].k = s->nsyms;
+  s->hash[k].hash = hv;
   return 0;
 }
 
@@ -148,9 +147,9 @@ int bg_scope_lookup(bg_scope *s, const char *name, bg_sym **out, int climb) {
   return bg_scope_lookup(y->scope, dot + 1, out, 0);
 }
 
-static char *flat_name(bg_scope *s, const char *name) {
+static char *flat_name(bg_model *m, bg_scope *s, const char *name) {
   size_t np = strlen(s->prefix), nn = strlen(name);
-  char *r = bg_malloc(np + nn + 1);
+  char *r = bg_arena_alloc(&m->names, np + nn + 1);
   if (r) {
     memcpy(r, s->prefix, np);
     memcpy(r + np, name, nn + 1);
@@ -284,7 +283,7 @@ static int add_node(bg_model *m, bg_scope *s, bg_stmt *st) {
   bg_node_t *n = &m->nodes[m->nnodes];
   memset(n, 0, sizeof *n);
   n->kind = st->ekind;
-  n->name = flat_name(s, st->name);
+  n->name = flat_name(m, s, st->name);
   if (!n->name) return oom(m);
   n->loc = st->name_loc;
   n->scope = s;
@@ -298,10 +297,7 @@ static int add_node(bg_model *m, bg_scope *s, bg_stmt *st) {
   n->n = ports;
   if (ports > BG_NODE_SMALL) {
     n->port_bond = bg_malloc((size_t)ports * sizeof(int));
-    if (!n->port_bond) {
-      bg_free(n->name);
-      return oom(m);
-    }
+    if (!n->port_bond) return oom(m);
   }
   int *pb = bg_ports(n);
   for (int k = 0; k < ports; k++) pb[k] = -1;
@@ -332,7 +328,7 @@ static int add_param(bg_model *m, bg_scope *s, const char *name, bg_ax *ax, bg_s
   if (bg_grow((void **)&m->params, &m->capparams, m->nparams + 1, sizeof *m->params)) return oom(m);
   bg_param *p = &m->params[m->nparams];
   memset(p, 0, sizeof *p);
-  p->name = flat_name(s, name);
+  p->name = flat_name(m, s, name);
   if (!p->name) return oom(m);
   p->ax = ax;
   p->scope = axscope;
@@ -389,7 +385,7 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
         if (bg_grow((void **)&m->inputs, &m->capinputs, m->ninputs + 1, sizeof *m->inputs)) return oom(m);
         bg_input *u = &m->inputs[m->ninputs];
         memset(u, 0, sizeof *u);
-        u->name = flat_name(s, t->name);
+        u->name = flat_name(m, s, t->name);
         if (!u->name) return oom(m);
         u->ax = t->expr;
         u->scope = s;
@@ -405,7 +401,7 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
         if (bg_grow((void **)&m->outputs, &m->capoutputs, m->noutputs + 1, sizeof *m->outputs)) return oom(m);
         bg_output *o = &m->outputs[m->noutputs];
         memset(o, 0, sizeof *o);
-        o->name = flat_name(s, t->name);
+        o->name = flat_name(m, s, t->name);
         if (!o->name) return oom(m);
         o->ax = t->expr;
         o->scope = s;
@@ -484,7 +480,7 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
         bd->loc = e[0]->loc;
         bd->loop_var = -1;
         if (t->label) {
-          bd->label = flat_name(s, t->label);
+          bd->label = flat_name(m, s, t->label);
           if (!bd->label) return oom(m);
         }
         m->nbonds++;

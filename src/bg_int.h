@@ -156,13 +156,18 @@ typedef struct {
   bg_scope *scope;      /* BG_SYM_SCOPE: the instance */
 } bg_sym;
 
+typedef struct {
+  int k;                /* symbol index + 1, 0 empty */
+  unsigned hash;        /* of the name: probes compare names only on a match */
+} bg_symslot;
+
 struct bg_scope {
   char *prefix;         /* "" at top level, "front." inside instance front */
   bg_scope *parent;
   bg_subsys *def;       /* NULL at top level */
   bg_sym *syms;
   int nsyms, capsyms;
-  int *hash;            /* open addressing: sym index + 1, 0 empty; capacity hcap (power of 2) */
+  bg_symslot *hash;     /* open addressing: sym index + 1 (0 empty) and name hash; hcap slots */
   int hcap;
   bg_scope *next_alloc; /* all scopes of a model, for freeing */
 };
@@ -261,6 +266,7 @@ struct bg_model {
   bg_subsys **subs;
   int nsubs, capsubs;
   bg_scope *scopes;          /* all scopes */
+  bg_arena *names;           /* the flat graph's names: symbols, nodes, bonds, parameters, states */
   /* flat graph */
   bg_node_t *nodes; int nnodes, capnodes;
   bg_bond *bonds; int nbonds, capbonds;

@@ -3,8 +3,8 @@
 **
 ** bg_model_compile() runs elaborate -> causality -> equations -> tapes.  After that the model
 ** holds: the DAG with one expression per state derivative, output, input default and initial
-** value; tapes for the right-hand side (+ the two power sums and the stored energy), the
-** outputs and the inputs; and, built on first use, tapes for the sparse Jacobians
+** value; tapes for the right-hand side, the outputs and the inputs; and, built on first use,
+** the tape of the two power sums and the stored energy and the tapes of the sparse Jacobians
 ** d(xdot)/dx, d(xdot)/du, dy/dx, dy/du.  Parameters and inputs are leaves read from pval[] and
 ** uval[], so changing them never recompiles.  Evaluation allocates nothing.
 */
@@ -63,30 +63,24 @@ void bg_model_free(bg_model **mp) {
   bg_free(m->subs);
   for (bg_scope *s = m->scopes, *n; s; s = n) {
     n = s->next_alloc;
-    for (int i = 0; i < s->nsyms; i++) bg_free(s->syms[i].name);
     bg_free(s->syms);
     bg_free(s->hash);
     bg_free(s->prefix);
     bg_free(s);
   }
   for (int i = 0; i < m->nnodes; i++) {
-    bg_free(m->nodes[i].name);
     bg_free(m->nodes[i].port_bond);
     bg_free(m->nodes[i].jbonds);
   }
   bg_free(m->nodes);
-  for (int i = 0; i < m->nbonds; i++) bg_free(m->bonds[i].label);
   bg_free(m->bonds);
-  for (int i = 0; i < m->nparams; i++) bg_free(m->params[i].name);
   bg_free(m->params);
-  for (int i = 0; i < m->ninputs; i++) bg_free(m->inputs[i].name);
   bg_free(m->inputs);
-  for (int i = 0; i < m->noutputs; i++) bg_free(m->outputs[i].name);
   bg_free(m->outputs);
   for (int i = 0; i < m->nproblems; i++) bg_free(m->problems[i].text);
   bg_free(m->problems);
-  for (int i = 0; m->xname && m->xname[i]; i++) bg_free(m->xname[i]);   /* NULL-terminated */
   bg_free(m->xname);
+  bg_arena_free(m->names);
   bg_free(m->xnode);
   bg_free(m->xport);
   bg_dag_free(m->dag);
@@ -272,11 +266,9 @@ static int compile_stages(bg_model *m) {
   if (!m->pval || !m->uval) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
   for (int i = 0; i < m->nparams; i++) m->pval[i] = m->params[i].value;
   m->t_rhs = tape_of(m, m->xdot, m->nx);
-  bg_ex pw[3] = {m->e_stored, m->p_diss, m->p_src};
-  m->t_pow = tape_of(m, pw, 3);
   m->t_out = tape_of(m, m->yex, m->noutputs);
   m->t_in = tape_of(m, m->uex, m->ninputs);
-  if (!m->t_rhs || !m->t_pow || !m->t_out || !m->t_in) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  if (!m->t_rhs || !m->t_out || !m->t_in) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
   m->compiled = 1;
   return 0;
 }
@@ -435,9 +427,18 @@ int bg_model_initial_state(const bg_model *m, double *x) {
   return 0;
 }
 
+/* The power tape, built on first use: energy bookkeeping is optional. */
+static int power_tape(bg_model *m) {
+  if (m->t_pow) return 0;
+  bg_ex pw[3] = {m->e_stored, m->p_diss, m->p_src};
+  m->t_pow = tape_of(m, pw, 3);
+  return m->t_pow ? 0 : bg_error(m, BG_ENOMEM, NULL, "out of memory");
+}
+
 int bg_model_energy(bg_model *m, double t, const double *x, double *stored, double *pd, double *ps) {
   int rc = ready(m);
   if (rc) return rc;
+  if ((rc = power_tape(m))) return rc;
   double v[3];
   inputs_at(m, t);
   bg_tape_eval(m->t_pow, t, x, m->pval, m->uval, m->work, v);
@@ -618,6 +619,7 @@ int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, double *x
   if (!(t_end >= t0)) return bg_error(m, BG_EARG, NULL, "the end time must not be before the start time");
   if (!m->t_jac && (rc = build_jac(m, m->xdot, m->nx, BG_OP_STATE, m->nx, &m->t_jac, &m->jac_i, &m->jac_j, &m->njac)))
     return rc;
+  if (energy && (rc = power_tape(m))) return rc;
   sim_ctx c = {m, energy != NULL, NULL, NULL, fn, ud};
   int N = m->nx + (energy ? 2 : 0);
   double *xx = bg_malloc(((size_t)N + 1) * sizeof(double));
