@@ -683,6 +683,37 @@ static void test_emit_c_compiles(void **state) {
   bg_dag_free(d);
 }
 
+/* ---- large blocks -------------------------------------------------------------------------- */
+
+/* Blocks of 1 MiB and more are mappings of their own (kept for reuse when freed): moving between
+** them and malloc blocks must keep the contents, and a reused block must be fully usable. */
+static void test_mem_large_blocks(void **state) {
+  (void)state;
+  size_t big = (size_t)3 << 20, bigger = (size_t)5 << 20, small = 100;
+  for (int round = 0; round < 3; round++) {   /* later rounds reuse the kept blocks */
+    unsigned char *p = bg_malloc(big);
+    assert_non_null(p);
+    for (size_t i = 0; i < big; i++) p[i] = (unsigned char)(i * 7 + round);
+    p = bg_realloc(p, bigger);                       /* large -> larger */
+    assert_non_null(p);
+    for (size_t i = 0; i < big; i += 4093) assert_int_equal(p[i], (unsigned char)(i * 7 + round));
+    memset(p + big, 0xAB, bigger - big);
+    p = bg_realloc(p, small);                        /* large -> malloc block */
+    assert_non_null(p);
+    for (size_t i = 0; i < small; i++) assert_int_equal(p[i], (unsigned char)(i * 7 + round));
+    p = bg_resize(p, small, big);                    /* malloc block -> large */
+    assert_non_null(p);
+    for (size_t i = 0; i < small; i++) assert_int_equal(p[i], (unsigned char)(i * 7 + round));
+    memset(p, 0x5A, big);
+    bg_free(p);
+    unsigned char *q = bg_resize(NULL, 0, bigger);   /* a fresh large block */
+    assert_non_null(q);
+    memset(q, 1, bigger);
+    bg_free(q);
+  }
+  bg_free(NULL);
+}
+
 /* ---- out of memory ------------------------------------------------------------------------ */
 
 /* Build, differentiate, substitute, tape and emit; returns 0 if all succeeded.  Any failure must
@@ -759,6 +790,7 @@ int main(void) {
     cmocka_unit_test(test_tape_ops_and_explain),
     cmocka_unit_test(test_tape_native_matches_interpreter),
     cmocka_unit_test(test_emit_c_compiles),
+    cmocka_unit_test(test_mem_large_blocks),
     cmocka_unit_test(test_out_of_memory),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
