@@ -156,6 +156,7 @@ int bg_tape_eval_portable(const bg_tape *t, double time, const double *x, const 
                           const double *u, double *work, double *out);
 int bg_tape_is_native(const bg_tape *t);
 int bg_tape_translate(bg_tape *t);
+int bg_tape_reads_time(const bg_tape *t);   /* whether any value depends on t */
 
 /* Human-readable listing of the tape (one instruction a line: "r12 = r3 * r7"). */
 void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud);

@@ -299,6 +299,8 @@ struct bg_model {
   double *work; size_t nwork;
   double *pval;              /* nparams */
   double *uval;              /* ninputs */
+  double *udef;              /* ninputs: the inputs' default expressions, from t_in */
+  int udef_ok;               /* udef holds them for the current parameters (t_in reads no t) */
   double *jbuf;              /* largest jacobian tape output */
   double *wcache;            /* energy weights (bg_model_energy_weights), NULL until needed */
   int wcache_ok;             /* wcache valid for the current parameter values */

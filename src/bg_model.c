@@ -95,6 +95,7 @@ void bg_model_free(bg_model **mp) {
   bg_free(m->work);
   bg_free(m->pval);
   bg_free(m->uval);
+  bg_free(m->udef);
   bg_free(m->jbuf);
   bg_free(m->wcache);
   bg_free(m->dexpr);
@@ -186,6 +187,7 @@ static bg_ex hoist(bg_model *m, bg_ex e) {
 
 /* Derived parameter values into pval[nparams ...]. */
 static void update_derived(bg_model *m) {
+  m->udef_ok = 0;
   for (int k = 0; k < m->nderived; k++)
     m->pval[m->nparams + k] = bg_dag_eval(m->dag, m->dexpr[k], 0, NULL, m->pval, NULL, NULL);
 }
@@ -263,7 +265,8 @@ static int compile_stages(bg_model *m) {
   if ((rc = bg_equations(m))) return rc;
   m->pval = bg_calloc((size_t)m->nparams + 1, sizeof(double));
   m->uval = bg_calloc((size_t)m->ninputs + 1, sizeof(double));
-  if (!m->pval || !m->uval) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  m->udef = bg_calloc((size_t)m->ninputs + 1, sizeof(double));
+  if (!m->pval || !m->uval || !m->udef) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
   for (int i = 0; i < m->nparams; i++) m->pval[i] = m->params[i].value;
   m->t_rhs = tape_of(m, m->xdot, m->nx);
   m->t_out = tape_of(m, m->yex, m->noutputs);
@@ -378,13 +381,17 @@ static int ready(bg_model *m) {
   return 0;
 }
 
+/* Inputs at time t: a value or function set through the API, else the default expression (from
+** the input tape, evaluated again only when it reads t or the parameters changed). */
 static void inputs_at(bg_model *m, double t) {
   if (m->ninputs == 0) return;
-  bg_tape_eval(m->t_in, t, NULL, m->pval, NULL, m->work, m->uval);
+  if (!m->udef_ok) {
+    bg_tape_eval(m->t_in, t, NULL, m->pval, NULL, m->work, m->udef);
+    m->udef_ok = !bg_tape_reads_time(m->t_in);
+  }
   for (int i = 0; i < m->ninputs; i++) {
     bg_input *u = &m->inputs[i];
-    if (u->mode == 1) m->uval[i] = u->value;
-    else if (u->mode == 2) m->uval[i] = u->fn(t, u->fn_ud);
+    m->uval[i] = u->mode == 1 ? u->value : u->mode == 2 ? u->fn(t, u->fn_ud) : m->udef[i];
   }
 }
 

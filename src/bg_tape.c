@@ -137,6 +137,7 @@ struct bg_tape {
   void *code;               /* native code, or NULL: see below */
   long evals;               /* interpreted evaluations, counted until the translation */
   int tried;                /* translation attempted */
+  int reads_time;
   size_t code_size, code_len; /* mapping, bytes of code */
 };
 
@@ -444,6 +445,7 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
       int o = p->opnd[j];
       if (o < 0) continue;
       ix[j + 1] = (uint32_t)reg[o];
+      if (reg[o] == t->r_t) t->reads_time = 1;
       if (pix[o] >= 0 && last[pix[o]] == s && reg[o] >= t->r_w) {
         freel[nfree++] = reg[o];
         last[pix[o]] = -1; /* freed once even if read twice */
@@ -472,6 +474,7 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
       t->fixreg[t->nfix] = r;
       t->fixsrc[t->nfix] = (uint8_t)(r < t->r_x ? FIX_P : r < t->r_u ? FIX_X : r < t->r_t ? FIX_U :
                                      r == t->r_t ? FIX_T : r < t->r_o ? FIX_K : FIX_OUT);
+      if (r == t->r_t) t->reads_time = 1;
       t->fixidx[t->nfix] = r < t->r_x ? r : r < t->r_u ? r - t->r_x : r < t->r_t ? r - t->r_u :
                            r == t->r_t ? 0 : r < t->r_o ? r - t->r_k : r - t->r_o;
       t->nfix++;
@@ -820,6 +823,7 @@ static void native_compile(bg_tape *t) { t->tried = 1; }
 #endif
 
 int bg_tape_is_native(const bg_tape *t) { return t && t->code != NULL; }
+int bg_tape_reads_time(const bg_tape *t) { return t && t->reads_time; }
 
 int bg_tape_translate(bg_tape *t) {
   if (!t) return 0;
