@@ -2,7 +2,7 @@
 ** bg_mem.c -- the one allocator (see bg_mem.h): malloc with a failure hook for tests, and an
 ** arena on top of it.
 **
-** Large blocks (BIG_BLOCK bytes and more) are mappings of their own on 2 MiB boundaries,
+** Large blocks (BIG_BLOCK = 128 KiB and more) are mappings of their own on 2 MiB boundaries,
 ** advised for transparent huge pages where the system has them (Linux MADV_HUGEPAGE): the first
 ** touch of each 2 MiB then costs one page fault instead of 512, which is most of the time of a
 ** large compile on a machine where faults are slow.  A tail of half a huge page or more is
@@ -10,7 +10,8 @@
 ** 1 MiB.  They are unmapped when freed, so repeated large compiles reuse the same memory.  A
 ** registry knows their lengths; bg_free, bg_realloc and bg_resize take them like any other block
 ** (bg_resize, which knows the old size, moves a block that grows to BIG_BLOCK into a large one).
-** Freed large blocks are kept for reuse, up to 256 MB.  Elsewhere, and under AddressSanitizer,
+** Freed large blocks are kept for reuse, up to 256 MB in 64 blocks (the C library would unmap
+** them, or trim its heap, and the next compile would fault them in again).  Elsewhere, and under AddressSanitizer,
 ** they are plain malloc blocks.  bg_sparse_alloc maps zero pages straight from the
 ** system, for large arrays of which a use touches only a few pages (calloc would clear recycled
 ** heap memory whole).
@@ -48,7 +49,7 @@ long bg_mem_fail_after(long n) {
 }
 
 #define HUGE_UNIT ((size_t)2 << 20)
-#define BIG_BLOCK ((size_t)1 << 20)
+#define BIG_BLOCK ((size_t)128 << 10)
 
 #if defined(__has_feature)
 #if __has_feature(address_sanitizer)
@@ -112,7 +113,7 @@ static big_ent *big_get(uintptr_t p) {
 
 /* Freed large blocks are kept (up to BIG_KEEP bytes, in BIG_NKEEP blocks) and handed out again:
 ** their pages are already there, so reusing them costs neither faults nor the kernel's zeroing. */
-#define BIG_NKEEP 32
+#define BIG_NKEEP 64
 #define BIG_KEEP ((size_t)256 << 20)
 static big_ent big_kept[BIG_NKEEP];
 static size_t big_nkept, big_kept_bytes;
