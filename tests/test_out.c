@@ -19,6 +19,7 @@
 #include <fcntl.h>
 #include <ftw.h>
 #include <math.h>
+#include <poll.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
@@ -609,7 +610,17 @@ static void test_progress(void **state) {
   ctba_progress_update(&p, 0.42);
   ctba_progress_update(&p, 0.421);   /* same percentage: not redrawn */
   ctba_progress_end(&p);
-  n = read(master, buf, sizeof buf - 1);
+  /* the terminal may deliver the text in pieces: read until the final newline (1 s at most) */
+  n = 0;
+  while ((size_t)n < sizeof buf - 1) {
+    struct pollfd pf = {master, POLLIN, 0};
+    if (poll(&pf, 1, 1000) <= 0) break;
+    ssize_t r = read(master, buf + n, sizeof buf - 1 - (size_t)n);
+    if (r <= 0) break;
+    n += r;
+    buf[n] = 0;
+    if (strstr(buf, "] 100% step-steer") && buf[n - 1] == '\n') break;
+  }
   assert_true(n > 0);
   buf[n] = 0;
   assert_non_null(strstr(buf, "\r[########............]  42% step-steer"));
