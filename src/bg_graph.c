@@ -317,11 +317,7 @@ static int jbond_room(bg_node_t *nd) {
   return 0;
 }
 
-static bg_subsys *find_sub(bg_model *m, const char *name) {
-  for (int i = 0; i < m->nsubs; i++)
-    if (strcmp(m->subs[i]->name, name) == 0) return m->subs[i];
-  return NULL;
-}
+static bg_subsys *find_sub(bg_model *m, const char *name) { return bg_subsys_find(m, name); }
 
 static int add_param(bg_model *m, bg_scope *s, const char *name, bg_ax *ax, bg_scope *axscope, const char *unit,
                      const bg_loc *loc) {

@@ -136,6 +136,9 @@ typedef struct bg_source {
   int nstmts;
 } bg_source;
 
+/* The subsystem defined under this name, or NULL. */
+bg_subsys *bg_subsys_find(bg_model *m, const char *name);
+
 /* Parse src->text; appends subsystems to m.  Returns status (message in m). */
 int bg_parse_source(bg_model *m, bg_source *src);
 void bg_stmts_free(bg_stmt *s, int n);
@@ -265,6 +268,7 @@ struct bg_model {
   bg_source *top;
   bg_subsys **subs;
   int nsubs, capsubs;
+  int *subidx, subicap;      /* hash index of subs by name: index + 1, 0 empty (bg_parse.c) */
   bg_scope *scopes;          /* all scopes */
   bg_arena *names;           /* the flat graph's names: symbols, nodes, bonds, parameters, states */
   /* flat graph */

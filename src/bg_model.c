@@ -61,6 +61,7 @@ void bg_model_free(bg_model **mp) {
     bg_free(m->subs[i]);
   }
   bg_free(m->subs);
+  bg_free(m->subidx);
   for (bg_scope *s = m->scopes, *n; s; s = n) {
     n = s->next_alloc;
     bg_free(s->syms);

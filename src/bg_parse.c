@@ -594,14 +594,45 @@ static int stmt_use(bg_parser *P, bg_stmt *s) {
 
 static int statement(bg_parser *P, stmt_vec *sv, int in_sub);
 
+static unsigned sub_hash(const char *s) {
+  unsigned h = 2166136261u;
+  for (; *s; s++) h = (h ^ (unsigned char)*s) * 16777619u;
+  return h;
+}
+
+bg_subsys *bg_subsys_find(bg_model *m, const char *name) {
+  if (!m->subicap) return NULL;
+  unsigned mask = (unsigned)m->subicap - 1;
+  for (unsigned k = sub_hash(name) & mask; m->subidx[k]; k = (k + 1) & mask)
+    if (strcmp(m->subs[m->subidx[k] - 1]->name, name) == 0) return m->subs[m->subidx[k] - 1];
+  return NULL;
+}
+
+/* Index subs[i] (the table has room). */
+static void sub_index(bg_model *m, int i) {
+  unsigned mask = (unsigned)m->subicap - 1, k = sub_hash(m->subs[i]->name) & mask;
+  while (m->subidx[k]) k = (k + 1) & mask;
+  m->subidx[k] = i + 1;
+}
+
 static int add_subsys(bg_parser *P, bg_subsys *sub) {
   bg_model *m = P->m;
-  for (int i = 0; i < m->nsubs; i++)
-    if (strcmp(m->subs[i]->name, sub->name) == 0)
-      return perr(P, &sub->loc, "subsystem '%s' is defined twice (first at %s:%d:%d)", sub->name,
-                  m->subs[i]->loc.file, m->subs[i]->loc.line, m->subs[i]->loc.col);
+  bg_subsys *old = bg_subsys_find(m, sub->name);
+  if (old)
+    return perr(P, &sub->loc, "subsystem '%s' is defined twice (first at %s:%d:%d)", sub->name,
+                old->loc.file, old->loc.line, old->loc.col);
   if (bg_grow((void **)&m->subs, &m->capsubs, m->nsubs + 1, sizeof *m->subs)) return poom(P);
+  if (2 * (m->nsubs + 1) > m->subicap) {
+    int cap = m->subicap ? 2 * m->subicap : 16;
+    int *t = bg_calloc((size_t)cap, sizeof *t);
+    if (!t) return poom(P);
+    bg_free(m->subidx);
+    m->subidx = t;
+    m->subicap = cap;
+    for (int i = 0; i < m->nsubs; i++) sub_index(m, i);
+  }
   m->subs[m->nsubs++] = sub;
+  sub_index(m, m->nsubs - 1);
   return 0;
 }
 
