@@ -239,7 +239,7 @@ int bg_dag_reserve(bg_dag *d, int n) {
   if (n > MAX_NODES) n = MAX_NODES;
   while (d->cap < n)
     if (grow_nodes(d) != 0) return -1;
-  while (d->tcap < 2 * n)
+  while (2 * d->tcap < 3 * n)
     if (grow_table(d) != 0) return -1;
   return 0;
 }
@@ -251,7 +251,7 @@ static bg_ex intern(bg_dag *d, bg_op op, bg_ex a, bg_ex b, bg_ex c, double value
   int s = find_slot(d, op, a, b, c, value, index, h);
   if (d->table[s].id >= 0) return d->table[s].id;
   if (d->n >= d->cap && grow_nodes(d) != 0) return fail(d);
-  if (2 * (d->n + 1) > d->tcap) {
+  if (3 * (d->n + 1) > 2 * d->tcap) {
     if (grow_table(d) != 0) return fail(d);
     s = find_slot(d, op, a, b, c, value, index, h);
   }
