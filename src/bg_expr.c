@@ -6,8 +6,10 @@
 ** array holds each node's leaf-kind mask (bit op set when the node depends on some leaf of kind
 ** op), which answers "does e depend on any state?" in O(1) and lets derivatives and
 ** substitutions skip whole subgraphs.  An open-addressing table (linear probing, power-of-two
-** size, at most half full) maps (op, a, b, c, value bits, index) to the node id.  Operands are
-** always created before their users, so ids are a topological order.
+** size, at most two-thirds full, each slot the node id and its hash) maps (op, a, b, c, value
+** bits, index) to the node id; a commutative op hashes its operands in id order, so a op b and
+** b op a are found by one probe sequence.  Operands are always created before their users, so
+** ids are a topological order.
 **
 ** Traversals (diff, subst, depends, eval) never recurse on the C stack: they walk the reachable
 ** subgraph with an explicit stack of frames (node, next operand) and memoize per node in scratch
