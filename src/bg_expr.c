@@ -81,6 +81,15 @@ static int is_commutative(bg_op op) {
 
 static double sign_of(double a) { return a > 0 ? 1.0 : a < 0 ? -1.0 : a; }
 
+/* fmin and fmax with the sign of zero fixed (min(-0, +0) = -0 in either order), so that the
+** nodes, which are commutative, have one value, and every evaluator gives the same bits. */
+double bg_fmin(double a, double b) {
+  return isnan(a) ? b : isnan(b) ? a : a < b ? a : b < a ? b : signbit(a) ? a : b;
+}
+double bg_fmax(double a, double b) {
+  return isnan(a) ? b : isnan(b) ? a : a > b ? a : b > a ? b : signbit(a) ? b : a;
+}
+
 /* The value of op applied to numbers: the one definition that folding and eval share (the
 ** tape and the C emitter implement the same semantics). */
 static double apply(bg_op op, double a, double b, double c) {
@@ -89,7 +98,7 @@ static double apply(bg_op op, double a, double b, double c) {
   case BG_OP_SUB: return a - b;
   case BG_OP_MUL: return a * b;
   case BG_OP_DIV: return a / b;
-  case BG_OP_POW: return pow(a, b);
+  case BG_OP_POW: return b == 2.0 ? a * a : pow(a, b);   /* as the tape's SQR: the same bits */
   case BG_OP_NEG: return -a;
   case BG_OP_SIN: return sin(a);
   case BG_OP_COS: return cos(a);
@@ -107,8 +116,8 @@ static double apply(bg_op op, double a, double b, double c) {
   case BG_OP_ABS: return fabs(a);
   case BG_OP_SIGN: return sign_of(a);
   case BG_OP_STEP: return a >= 0 ? 1.0 : 0.0;
-  case BG_OP_MIN: return fmin(a, b);
-  case BG_OP_MAX: return fmax(a, b);
+  case BG_OP_MIN: return bg_fmin(a, b);
+  case BG_OP_MAX: return bg_fmax(a, b);
   case BG_OP_LT: return a < b ? 1.0 : 0.0;
   case BG_OP_LE: return a <= b ? 1.0 : 0.0;
   case BG_OP_GT: return a > b ? 1.0 : 0.0;
@@ -800,8 +809,8 @@ static spelling fn_spelling(bg_op op) {
   case BG_OP_ABS: return (spelling){"abs", "", "fabs"};
   case BG_OP_SIGN: return (spelling){"sign", "\\operatorname{sign}", ""};
   case BG_OP_STEP: return (spelling){"step", "\\operatorname{step}", ""};
-  case BG_OP_MIN: return (spelling){"min", "\\min", "fmin"};
-  case BG_OP_MAX: return (spelling){"max", "\\max", "fmax"};
+  case BG_OP_MIN: return (spelling){"min", "\\min", "bg_fmin"};
+  case BG_OP_MAX: return (spelling){"max", "\\max", "bg_fmax"};
   case BG_OP_POW: return (spelling){"^", "^", "pow"};
   case BG_OP_LT: return (spelling){" < ", " < ", " < "};
   case BG_OP_LE: return (spelling){" <= ", " \\le ", " <= "};

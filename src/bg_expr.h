@@ -104,6 +104,11 @@ bg_ex bg_dag_neg(bg_dag *d, bg_ex a);
 
 int bg_dag_is_const(const bg_dag *d, bg_ex e, double *v);  /* 1 and *v if e is a constant */
 
+/* MIN and MAX of every evaluator: fmin and fmax with min(-0, +0) = -0 and max(-0, +0) = +0 in
+** either order.  The emitted C defines the same two functions. */
+double bg_fmin(double a, double b);
+double bg_fmax(double a, double b);
+
 /* Symbolic derivative of e with respect to the leaf (op, index); the result is in the same DAG. */
 bg_ex bg_dag_diff(bg_dag *d, bg_ex e, bg_op leaf_op, int leaf_index);
 
@@ -129,7 +134,8 @@ typedef const char *(*bg_node_cut)(void *cut_ud, bg_ex e);
 int bg_dag_print_cut(const bg_dag *d, bg_ex e, FILE *out, bg_print_style style,
                      bg_leaf_namer namer, void *ud, bg_node_cut cut, void *cut_ud);
 
-/* ---- the tape: the DAG flattened into instructions, evaluated without allocation ---------- */
+/* ---- the tape: the DAG flattened into instructions, evaluated without allocating ------------
+** (but for the one translation to native code at a tape's 200th evaluation, below) */
 
 typedef struct bg_tape bg_tape;
 

@@ -6,15 +6,14 @@
 ** advised for transparent huge pages where the system has them (Linux MADV_HUGEPAGE): the first
 ** touch of each 2 MiB then costs one page fault instead of 512, which is most of the time of a
 ** large compile on a machine where faults are slow.  A tail of half a huge page or more is
-** rounded up to a whole one; a shorter tail stays in small pages, so no block wastes more than
-** 1 MiB.  They are unmapped when freed, so repeated large compiles reuse the same memory.  A
-** registry knows their lengths; bg_free, bg_realloc and bg_resize take them like any other block
-** (bg_resize, which knows the old size, moves a block that grows to BIG_BLOCK into a large one).
-** Freed large blocks are kept for reuse, up to 256 MB in 64 blocks (the C library would unmap
-** them, or trim its heap, and the next compile would fault them in again).  Elsewhere, and under AddressSanitizer,
-** they are plain malloc blocks.  bg_sparse_alloc maps zero pages straight from the
-** system, for large arrays of which a use touches only a few pages (calloc would clear recycled
-** heap memory whole).
+** rounded up to a whole one; a shorter tail stays in small pages.  Freed large blocks are kept,
+** up to 256 MB in 64 blocks, and handed out again for requests of at least half their size (the
+** C library would unmap them, or trim its heap, and the next compile would fault them in
+** again).  A registry knows their lengths; bg_free, bg_realloc and bg_resize take them like any
+** other block (bg_resize, which knows the old size, moves a block that grows to BIG_BLOCK into a
+** large one).  Elsewhere, under AddressSanitizer and under valgrind they are plain malloc
+** blocks.  bg_sparse_alloc maps zero pages straight from the system, for large arrays of which
+** a use touches only a few pages (calloc would clear recycled heap memory whole).
 **
 ** An arena is a chain of blocks, newest first.  A block hands out aligned objects upward from
 ** its start and strings (no alignment) downward from its end, so names packed between objects
@@ -60,9 +59,18 @@ long bg_mem_fail_after(long n) {
 #define BG_ASAN 1
 #endif
 
-/* Under AddressSanitizer large blocks stay malloc blocks, so that it checks them too. */
+/* Under AddressSanitizer, and when running under valgrind, large blocks stay malloc blocks, so
+** that the checkers see them too. */
 #if defined(MADV_HUGEPAGE) && defined(MAP_ANONYMOUS) && !defined(BG_ASAN)
 #include <pthread.h>
+#if defined(__has_include)
+#if __has_include(<valgrind/valgrind.h>)
+#include <valgrind/valgrind.h>
+#endif
+#endif
+#ifndef RUNNING_ON_VALGRIND
+#define RUNNING_ON_VALGRIND 0
+#endif
 /* Large blocks are anonymous mappings of their own, 2 MiB-aligned and advised for huge pages,
 ** unmapped when freed (so the next large compile reuses the same physical memory instead of
 ** growing a fragmented heap).  A registry holds each block's length; only 2 MiB-aligned
@@ -72,15 +80,15 @@ typedef struct {
   size_t n;
 } big_ent;
 static big_ent *big_tab;
-static size_t big_cap, big_used;    /* slots, slots not empty */
+static size_t big_cap, big_used, big_live;   /* slots, slots not empty, live blocks */
 static pthread_mutex_t big_lock = PTHREAD_MUTEX_INITIALIZER;
 
 static size_t big_slot(uintptr_t p) { return (size_t)((p >> 21) * 0x9E3779B97F4A7C15u >> 7); }
 
 /* Under the lock: insert (p, n); 0, or -1 when the registry cannot grow. */
 static int big_put(uintptr_t p, size_t n) {
-  if (2 * (big_used + 1) > big_cap) {
-    size_t cap = big_cap ? 2 * big_cap : 64;
+  if (2 * (big_used + 1) > big_cap) { /* rebuilt without the deleted slots; larger if need be */
+    size_t cap = !big_cap ? 64 : 4 * (big_live + 1) > big_cap ? 2 * big_cap : big_cap;
     big_ent *t = calloc(cap, sizeof *t);
     if (!t) return -1;
     for (size_t i = 0; i < big_cap; i++)
@@ -98,6 +106,7 @@ static int big_put(uintptr_t p, size_t n) {
   size_t k = big_slot(p) & (big_cap - 1);
   while (big_tab[k].p > 1) k = (k + 1) & (big_cap - 1);
   if (!big_tab[k].p) big_used++;
+  big_live++;
   big_tab[k].p = p;
   big_tab[k].n = n;
   return 0;
@@ -119,6 +128,7 @@ static big_ent big_kept[BIG_NKEEP];
 static size_t big_nkept, big_kept_bytes;
 
 static void *big_alloc(size_t n) {
+  if (RUNNING_ON_VALGRIND) return malloc(n);
   size_t len = (n + 4095) & ~(size_t)4095;
   if ((len & (HUGE_UNIT - 1)) >= HUGE_UNIT / 2) len = (len + HUGE_UNIT - 1) & ~(HUGE_UNIT - 1);
   if (len < n) return NULL;
@@ -169,7 +179,10 @@ static int big_free(void *p) {
   pthread_mutex_lock(&big_lock);
   big_ent *e = big_get(a);
   size_t n = e ? e->n : 0;
-  if (e) e->p = 1;
+  if (e) {
+    e->p = 1;
+    big_live--;
+  }
   int kept = n && big_nkept < BIG_NKEEP && big_kept_bytes + n <= BIG_KEEP;
   if (kept) {
     big_kept[big_nkept].p = a;

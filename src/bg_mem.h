@@ -5,7 +5,8 @@
 ** test can make the N-th allocation fail and check that every public entry point reports
 ** BG_ENOMEM cleanly (the out-of-memory loop that SQLite and Lua run).  bg_free accepts NULL.
 ** Objects allocated and freed together in large numbers go to an arena (below).  Blocks of
-** 1 MiB and more are placed for transparent huge pages where the system has them (bg_mem.c).
+** 128 KiB and more are mappings of their own, placed for transparent huge pages where the
+** system has them and kept for reuse when freed (bg_mem.c).
 */
 #ifndef BG_MEM_H
 #define BG_MEM_H
@@ -17,7 +18,7 @@ void *bg_calloc(size_t count, size_t size);
 void *bg_realloc(void *p, size_t n);
 void bg_free(void *p);
 /* As bg_realloc, for a caller that knows the block's current size old_n: a block that grows to
-** 1 MiB or more moves to a large block (huge pages) instead of staying where it was. */
+** 128 KiB or more moves to a large block instead of staying where it was. */
 void *bg_resize(void *p, size_t old_n, size_t n);
 char *bg_strdup(const char *s);
 char *bg_strndup(const char *s, size_t n);

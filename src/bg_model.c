@@ -6,7 +6,8 @@
 ** value; tapes for the right-hand side, the outputs and the inputs; and, built on first use,
 ** the tape of the two power sums and the stored energy and the tapes of the sparse Jacobians
 ** d(xdot)/dx, d(xdot)/du, dy/dx, dy/du.  Parameters and inputs are leaves read from pval[] and
-** uval[], so changing them never recompiles.  Evaluation allocates nothing.
+** uval[], so changing them never recompiles.  Evaluation allocates nothing, but for building
+** a tape on first use and a tape's one translation to native code (bg_tape.c).
 */
 #include "bg_int.h"
 #include "bg_solve.h"

@@ -1,6 +1,6 @@
 /*
 ** bg_tape.c -- the DAG's back ends: the tape (compiled once, evaluated many times without
-** allocation) and straight-line C (see bg_expr.h).
+** allocation, but for its one translation to native code) and straight-line C (see bg_expr.h).
 **
 ** A tape is a list of batches over one register file: parameters, states, inputs, time,
 ** constants, the roots, then work registers.  A batch is one opcode applied to n independent
@@ -15,8 +15,9 @@
 ** becomes SQR.  Every entry has an earliest level (1 + the highest level of its operands; leaves
 ** are level 0) and a latest one (one less than its earliest reader's latest).  Levels are then
 ** filled in order: an op runs at a level when one of its ready entries can wait no longer, and
-** every ready entry of that op runs with it, so entries of one batch never depend on each other
-** and batches are long (the 37-state vehicle is 214 entries in 49 batches).  Work registers are
+** every ready entry of that op runs with it, so the entries of one level never depend on each
+** other and batches are long (the 37-state vehicle is 214 entries in 49 batches); a batch may run
+** on from one level into the next, which is why entries are evaluated in order.  Work registers are
 ** reused as soon as their last reader has run (linear scan, LIFO free list).  Roots that are
 ** leaves, constants or repeats of an earlier root are copied into out[] at the end.
 **
@@ -39,14 +40,7 @@
 #endif
 
 static inline double t_sign(double a) { return a > 0 ? 1.0 : a < 0 ? -1.0 : a; }
-/* fmin and fmax with the sign of zero fixed (min(-0, +0) = -0), so that every evaluator, inlined
-** or not, gives the same bits */
-static inline double t_min(double a, double b) {
-  return isnan(a) ? b : isnan(b) ? a : a < b ? a : b < a ? b : signbit(a) ? a : b;
-}
-static inline double t_max(double a, double b) {
-  return isnan(a) ? b : isnan(b) ? a : a > b ? a : b > a ? b : signbit(a) ? b : a;
-}
+
 
 /* name, DAG op, synopsis, evaluation (TA, TB, TC, TE: operand values) */
 #define TAPE_OPS(X)                                                              \
@@ -78,8 +72,8 @@ static inline double t_max(double a, double b) {
   X(ABS, BG_OP_ABS, "D = fabs(A)", fabs(TA))                                     \
   X(SIGN, BG_OP_SIGN, "D = sign(A)", t_sign(TA))                                 \
   X(STEP, BG_OP_STEP, "D = A >= 0 ? 1 : 0", TA >= 0 ? 1.0 : 0.0)                 \
-  X(MIN, BG_OP_MIN, "D = fmin(A, B)", t_min(TA, TB))                             \
-  X(MAX, BG_OP_MAX, "D = fmax(A, B)", t_max(TA, TB))                             \
+  X(MIN, BG_OP_MIN, "D = fmin(A, B)", bg_fmin(TA, TB))                            \
+  X(MAX, BG_OP_MAX, "D = fmax(A, B)", bg_fmax(TA, TB))                            \
   X(LT, BG_OP_LT, "D = A < B ? 1 : 0", TA < TB ? 1.0 : 0.0)                      \
   X(LE, BG_OP_LE, "D = A <= B ? 1 : 0", TA <= TB ? 1.0 : 0.0)                    \
   X(GT, BG_OP_GT, "D = A > B ? 1 : 0", TA > TB ? 1.0 : 0.0)                      \
@@ -546,10 +540,10 @@ static const tape_fn tape_fns[] = {
 };
 
 /* operands named by the synopsis: A, B, C, E in order */
-static int op_arity(int op) {
-  int n = 0;
-  for (const char *s = tape_syn[op]; *s; s++) n += *s == 'A' || *s == 'B' || *s == 'C' || *s == 'E';
-  return n > 4 ? 4 : n;
+static int op_arity(int op) { /* SQR's synopsis names A twice: count names, not mentions */
+  const char *s = tape_syn[op];
+  return (strchr(s, 'A') != NULL) + (strchr(s, 'B') != NULL) + (strchr(s, 'C') != NULL) +
+         (strchr(s, 'E') != NULL);
 }
 
 enum { RBX = 3, RBP = 5, R12 = 12, R13 = 13, R14 = 14, R15 = 15 };
@@ -738,7 +732,7 @@ static const unsigned char epilogue[] = {
   0xC3,                                                       /* ret */
 };
 
-#define NATIVE_MAX_ENTRIES 4000000   /* beyond this the interpreter runs (code would pass 300 MB) */
+#define NATIVE_MAX_ENTRIES 4000000   /* beyond this the interpreter runs (code up to 480 MB) */
 #define NATIVE_ENTRY_BYTES 120       /* at most 4 cache loads, 4 operands, a call, a store, a move */
 
 static void native_free(bg_tape *t) {
@@ -749,7 +743,8 @@ static void native_free(bg_tape *t) {
 
 static void native_compile(bg_tape *t) {
   t->tried = 1;
-  if (native_mode() == 0 || t->ninstr > NATIVE_MAX_ENTRIES) return;
+  /* operands are [base + 8 * index] with a 32-bit displacement */
+  if (native_mode() == 0 || t->ninstr > NATIVE_MAX_ENTRIES || (int64_t)t->nreg * 8 > INT32_MAX) return;
   long page = sysconf(_SC_PAGESIZE);
   if (page <= 0) return;
   size_t need = sizeof prologue + sizeof epilogue + (size_t)t->ninstr * NATIVE_ENTRY_BYTES;
@@ -760,7 +755,7 @@ static void native_compile(bg_tape *t) {
   ** REUSE_WINDOW entries and before the next call */
   unsigned char *keep = bg_malloc((size_t)(t->ninstr ? t->ninstr : 1));
   unsigned char *ops = bg_malloc((size_t)(t->ninstr ? t->ninstr : 1));
-  int32_t *next = bg_malloc((size_t)t->nreg * sizeof *next + 1);
+  int32_t *next = bg_malloc(((size_t)t->nreg + 1) * sizeof *next);
   if (!keep || !ops || !next) {
     bg_free(keep);
     bg_free(ops);
@@ -975,11 +970,13 @@ void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud)
   fprintf(out, "; registers: %d work, then out[0..%d) from r%d, then the leaves (read in place)\n",
           nwork, t->nroots, nwork);
   if (t->code)
-    fprintf(out, "; evaluated by native x86-64 code (%zu bytes); BG_TAPE_NATIVE=0 selects the interpreter\n",
+    fprintf(out, "; evaluated by native x86-64 code (%zu bytes); BG_TAPE_NATIVE=0: the interpreter\n",
             t->code_len);
+  else if (BG_HAVE_NATIVE && !t->tried && native_mode() != 0)
+    fprintf(out, "; evaluated by the portable interpreter, by native code from evaluation %d on\n",
+            NATIVE_AFTER);
   else
-    fprintf(out, "; evaluated by the portable interpreter%s\n",
-            BG_HAVE_NATIVE && !t->tried ? " (native code from the 200th evaluation)" : "");
+    fprintf(out, "; evaluated by the portable interpreter\n");
   explain_ctx c = {t, namer, ud, bg_calloc((size_t)t->r_k + 1, sizeof(int32_t)), 0};
   char buf[128];
   const entry *e = t->ent;
@@ -1085,6 +1082,18 @@ int bg_emit_c_function(const bg_dag *d, const bg_ex *roots, int nroots, const ch
     if (local[id] == -2) local[id] = nlocal++;
   if (rc != 0) goto done;
 
+  int minmax = 0;
+  for (int id = 0; id < n; id++)
+    if ((fl[id] & F_REACH) && (bg_dag_node(d, id)->op == BG_OP_MIN || bg_dag_node(d, id)->op == BG_OP_MAX))
+      minmax = 1;
+  if (minmax) /* the engine's MIN and MAX (bg_fmin, bg_fmax in bg_expr.c), once per file */
+    fputs("#ifndef BG_FMIN_DEFINED\n#define BG_FMIN_DEFINED\n"
+          "static inline double bg_fmin(double a, double b) {\n"
+          "  return isnan(a) ? b : isnan(b) ? a : a < b ? a : b < a ? b : signbit(a) ? a : b;\n}\n"
+          "static inline double bg_fmax(double a, double b) {\n"
+          "  return isnan(a) ? b : isnan(b) ? a : a > b ? a : b > a ? b : signbit(a) ? b : a;\n}\n"
+          "#endif\n",
+          out);
   fprintf(out, "int %s(double t, const double *x, const double *p, const double *u, double *out)\n{\n",
           func);
   fprintf(out, "  (void)t; (void)x; (void)p; (void)u;\n");

@@ -447,6 +447,11 @@ static void test_print(void **state) {
 
 /* ---- tape -------------------------------------------------------------------------------- */
 
+/* Same bits, or both NaN. */
+static int same_value(double a, double b) {
+  return (isnan(a) && isnan(b)) || memcmp(&a, &b, sizeof a) == 0;
+}
+
 /* A random DAG that uses every op, over 3 states, 2 parameters, 2 inputs and time. */
 static int random_dag(bg_dag *d, bg_ex *pool, int npool_max, bg_ex *roots, int nroots) {
   int n = 0;
@@ -495,7 +500,8 @@ static void test_tape_random(void **state) {
       assert_int_equal(bg_tape_eval(t, tm, x, p, u, w, out), 0);
       for (int k = 0; k < NROOTS; k++) {
         double want = bg_dag_eval(d, roots[k], tm, x, p, u, NULL);
-        if (!close_enough(out[k], want, 1e-12))
+        /* the tape does the DAG's arithmetic in the DAG's order: the same bits */
+        if (!same_value(out[k], want))
           fail_msg("rep %d root %d: tape %.17g, dag %.17g", rep, k, out[k], want);
       }
     }
@@ -503,11 +509,6 @@ static void test_tape_random(void **state) {
     bg_tape_free(t);
     bg_dag_free(d);
   }
-}
-
-/* Same bits, or both NaN. */
-static int same_value(double a, double b) {
-  return (isnan(a) && isnan(b)) || memcmp(&a, &b, sizeof a) == 0;
 }
 
 /* The native code (x86-64 Linux) and the portable interpreter run the same arithmetic in the
@@ -685,7 +686,7 @@ static void test_emit_c_compiles(void **state) {
 
 /* ---- large blocks -------------------------------------------------------------------------- */
 
-/* Blocks of 1 MiB and more are mappings of their own (kept for reuse when freed): moving between
+/* Blocks of 128 KiB and more are mappings of their own (kept for reuse when freed): moving between
 ** them and malloc blocks must keep the contents, and a reused block must be fully usable. */
 static void test_mem_large_blocks(void **state) {
   (void)state;
