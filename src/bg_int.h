@@ -312,6 +312,7 @@ struct bg_model {
   /* hoisted parameter expressions: the tapes read them as PARAM leaves nparams + k, evaluated
   ** once per change of the parameters instead of at every evaluation */
   bg_ex *dexpr; int nderived, capderived;
+  int *dhash, dhcap;         /* index of dexpr by expression: k + 1, 0 empty */
   bg_ex *hoist_memo; int nhoist_memo;
   int njbuf;                 /* capacity of jbuf */
   struct bg_pending { char *name; double value; } *pending; int npending, cappending;

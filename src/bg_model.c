@@ -101,6 +101,7 @@ void bg_model_free(bg_model **mp) {
   bg_free(m->jbuf);
   bg_free(m->wcache);
   bg_free(m->dexpr);
+  bg_free(m->dhash);
   bg_free(m->hoist_memo);
   bg_eq_cache_free(&m->eqcache);
   for (int i = 0; i < m->npending; i++) bg_free(m->pending[i].name);
@@ -160,11 +161,39 @@ static int param_only(const bg_dag *d, bg_ex e) {
          !bg_dag_depends(d, e, BG_OP_TIME, -1) && !bg_dag_depends(d, e, BG_OP_UNKNOWN, -1);
 }
 
+/* (Re)build the index of dexpr[0..nderived) with room for twice as many.  -1 out of memory. */
+static int derived_reindex(bg_model *m) {
+  int cap = 16;
+  while (cap < 4 * m->nderived + 4) cap *= 2;
+  int *h = bg_calloc((size_t)cap, sizeof *h);
+  if (!h) return -1;
+  for (int k = 0; k < m->nderived; k++) {
+    unsigned i = (unsigned)m->dexpr[k] * 2654435761u & (unsigned)(cap - 1);
+    while (h[i]) i = (i + 1) & (unsigned)(cap - 1);
+    h[i] = k + 1;
+  }
+  bg_free(m->dhash);
+  m->dhash = h;
+  m->dhcap = cap;
+  return 0;
+}
+
 static bg_ex derived_leaf(bg_model *m, bg_ex e) {
-  for (int k = 0; k < m->nderived; k++)
-    if (m->dexpr[k] == e) return bg_dag_leaf(m->dag, BG_OP_PARAM, m->nparams + k);
+  unsigned mask = (unsigned)m->dhcap - 1;
+  for (unsigned i = (unsigned)e * 2654435761u & mask; m->dhcap && m->dhash[i]; i = (i + 1) & mask)
+    if (m->dexpr[m->dhash[i] - 1] == e) return bg_dag_leaf(m->dag, BG_OP_PARAM, m->nparams + m->dhash[i] - 1);
   if (bg_grow((void **)&m->dexpr, &m->capderived, m->nderived + 1, sizeof *m->dexpr)) return BG_EX_NONE;
   m->dexpr[m->nderived++] = e;
+  if (2 * m->nderived > m->dhcap) {
+    if (derived_reindex(m)) {
+      m->nderived--;
+      return BG_EX_NONE;
+    }
+  } else {
+    unsigned i = (unsigned)e * 2654435761u & mask;
+    while (m->dhash[i]) i = (i + 1) & mask;
+    m->dhash[i] = m->nderived;
+  }
   return bg_dag_leaf(m->dag, BG_OP_PARAM, m->nparams + m->nderived - 1);
 }
 
@@ -210,6 +239,11 @@ static int hoist_roots(bg_model *m, const bg_ex *in, int n, bg_ex *out) {
   if (!pv) {   /* pval keeps its size: forget the derived parameters it has no room for */
     m->nderived = nd0;
     for (int i = 0; i < m->nhoist_memo; i++) m->hoist_memo[i] = BG_EX_NONE;
+    if (derived_reindex(m)) {   /* no room for the index: the next derived parameter rebuilds it */
+      bg_free(m->dhash);
+      m->dhash = NULL;
+      m->dhcap = 0;
+    }
     return BG_ENOMEM;
   }
   m->pval = pv;
