@@ -5,7 +5,8 @@
 ** bench/gen_chain.py) and on the quarter car:
 **   (a) compile time: load_string + compile (parse, elaborate, causality, DAG, tapes), median;
 **   (b) simulation of 20 s of the 17-mass chain with output every 0.01 s, median;
-**   (c) compile time for N = 100, 1000, 10000 masses, to show linear growth (ms per bond);
+**   (c) compile time for N = 100, 1000, 10000 masses, to show linear growth (ms per bond), and
+**       N = 10000 with a parameter per element;
 **   (d) right-hand-side evaluation: the tape (bg_model_rhs) against the straight-line C of
 **       bg_model_emit_c compiled with `cc -O2 -shared -fPIC` and loaded with dlopen.
 ** Prints one table; the peer figures of shared/reference/bondgraph-cases.md are quoted for
@@ -79,12 +80,20 @@ static void sb_printf(sbuf *b, const char *fmt, ...) {
 }
 
 /* The N-mass chain of case 5 (k = m = F = 1, b = 0.1); *nbonds receives the bond count. */
-static char *chain_text(int n, int *nbonds) {
+/* own: a mass, stiffness and damping parameter per element (3 n parameters, n reciprocals for
+** the model to hoist) instead of three shared ones */
+static char *chain_text_params(int n, int *nbonds, int own) {
   sbuf b = {NULL, 0, 0};
   int nb = 0;
   sb_printf(&b, "param m = 1 kg\nparam k = 1 N/m\nparam b = 0.1 N s/m\nparam F = 1 N\n");
   for (int i = 1; i <= n; i++) {
-    sb_printf(&b, "I mass%d m = m\nC spring%d k = k\nR damper%d r = b\n1 v%d\n1 r%d\n", i, i, i, i, i);
+    if (own) {
+      sb_printf(&b, "param m%d = 1 kg\nparam k%d = 1 N/m\nparam b%d = 0.1 N s/m\n", i, i, i);
+      sb_printf(&b, "I mass%d m = m%d\nC spring%d k = k%d\nR damper%d r = b%d\n1 v%d\n1 r%d\n", i, i, i, i,
+                i, i, i, i);
+    } else {
+      sb_printf(&b, "I mass%d m = m\nC spring%d k = k\nR damper%d r = b\n1 v%d\n1 r%d\n", i, i, i, i, i);
+    }
     if (i > 1) sb_printf(&b, "0 f%d\n", i);
   }
   sb_printf(&b, "SE force e = F\n");
@@ -105,6 +114,8 @@ static char *chain_text(int n, int *nbonds) {
   if (nbonds) *nbonds = nb;
   return b.s;
 }
+
+static char *chain_text(int n, int *nbonds) { return chain_text_params(n, nbonds, 0); }
 
 static char *file_text(const char *path) {
   FILE *f = fopen(path, "rb");
@@ -364,6 +375,11 @@ int main(int argc, char **argv) {
     free(text);
   }
 
+  /* (c) again, with parameters per element */
+  char *ptext = chain_text_params(10000, NULL, 1);
+  double t_cp = time_compile("chain_p.bg", ptext, quick ? 1 : 5);
+  free(ptext);
+
   /* (d) tape vs emitted C: the chain, and the CTBA vehicle (nonlinear, 37 states) */
   emit_result er = bench_emitted(m, quick ? 50000L : 500000L);
   bg_model *veh = NULL;
@@ -396,6 +412,7 @@ int main(int argc, char **argv) {
          log(t_c[1] / t_c[0]) / log((double)nb_c[1] / nb_c[0]));
   printf("%-58s %14.2f\n", "    growth exponent k (time ~ bonds^k), N = 1000 -> 10000",
          log(t_c[2] / t_c[1]) / log((double)nb_c[2] / nb_c[1]));
+  printf("%-58s %11.2f ms\n", "    N = 10000, a parameter per mass, spring, damper", t_cp * 1e3);
   printf("%-58s %11.1f ns\n", "(d) rhs, tape (bg_model_rhs), 34 states", er.tape_ns);
   if (er.ok) {
     printf("%-58s %11.1f ns\n", "    rhs, emitted C -O2 (dlopen)", er.c_ns);
