@@ -506,8 +506,9 @@ fail:
 ** into straight-line SSE2 code: each operand is one memory operand [base + 8 * index], the base
 ** register chosen by the operand's region (work, x, p, u, constants, out), so nothing is copied
 ** in or out; each entry is loads, the same arithmetic the interpreter does in the same order
-** (results are bit-identical), and one store.  Ops other than the sum-and-product family call
-** the interpreter's own expression through a small C function.  The code is written to an
+** (results are bit-identical), and one store.  A value read again within REUSE_WINDOW entries
+** is kept in one of xmm2..xmm15 (below), so it is loaded once.  Ops other than the
+** sum-and-product family call the interpreter's own expression through a small C function.  The code is written to an
 ** anonymous mapping that is then made read+execute; if any step fails the tape keeps only the
 ** interpreter.  A tape is translated at its NATIVE_AFTER-th evaluation (see native_mode()), so
 ** compiling a model stays as cheap as before and only the tapes a solver runs many times are
