@@ -127,7 +127,9 @@ static big_ent *big_get(uintptr_t p) {
 static big_ent big_kept[BIG_NKEEP];
 static size_t big_nkept, big_kept_bytes;
 
-static void *big_alloc(size_t n) {
+/* A large block of n bytes; *fresh (if not NULL) tells whether it is new zero pages. */
+static void *big_alloc(size_t n, int *fresh) {
+  if (fresh) *fresh = 0;
   if (RUNNING_ON_VALGRIND) return malloc(n);
   size_t len = (n + 4095) & ~(size_t)4095;
   if ((len & (HUGE_UNIT - 1)) >= HUGE_UNIT / 2) len = (len + HUGE_UNIT - 1) & ~(HUGE_UNIT - 1);
@@ -159,6 +161,7 @@ static void *big_alloc(size_t n) {
     munmap((void *)a, len);
     return NULL;
   }
+  if (fresh) *fresh = 1;
   return (void *)a;
 }
 
@@ -195,19 +198,28 @@ static int big_free(void *p) {
   return 1;
 }
 #else
-static void *big_alloc(size_t n) { return malloc(n); }
+static void *big_alloc(size_t n, int *fresh) {
+  if (fresh) *fresh = 0;
+  return malloc(n);
+}
 static size_t big_len(const void *p) { (void)p; return 0; }
 static int big_free(void *p) { (void)p; return 0; }
 #endif
 
 void *bg_malloc(size_t n) {
   if (should_fail()) return NULL;
-  if (n >= BIG_BLOCK) return big_alloc(n);
+  if (n >= BIG_BLOCK) return big_alloc(n, NULL);
   return malloc(n ? n : 1);
 }
 
 void *bg_calloc(size_t c, size_t s) {
   if (should_fail()) return NULL;
+  if (s && c >= BIG_BLOCK / s && c <= SIZE_MAX / s) { /* a kept large block is cleared here */
+    int fresh;
+    void *p = big_alloc(c * s, &fresh);
+    if (p && !fresh) memset(p, 0, c * s);
+    return p;
+  }
   return calloc(c ? c : 1, s ? s : 1);
 }
 
@@ -215,7 +227,7 @@ void *bg_realloc(void *p, size_t n) {
   if (should_fail()) return NULL;
   size_t old = big_len(p);
   if (old || (!p && n >= BIG_BLOCK)) { /* to or from a large block: move */
-    void *q = n >= BIG_BLOCK ? big_alloc(n) : malloc(n ? n : 1);
+    void *q = n >= BIG_BLOCK ? big_alloc(n, NULL) : malloc(n ? n : 1);
     if (!q) return NULL;
     if (p) {
       memcpy(q, p, old < n ? old : n);
@@ -230,7 +242,7 @@ void *bg_resize(void *p, size_t old_n, size_t n) {
   if (n < BIG_BLOCK || (p && old_n >= n)) return bg_realloc(p, n);
   if (big_len(p)) return bg_realloc(p, n);
   if (should_fail()) return NULL;
-  void *q = big_alloc(n);
+  void *q = big_alloc(n, NULL);
   if (!q) return NULL;
   if (p) memcpy(q, p, old_n);
   free(p);
