@@ -66,7 +66,7 @@ static const char *symkind_text(bg_sym_kind k) {
   return t[k];
 }
 
-static unsigned name_hash(const char *s, size_t len) {
+unsigned bg_name_hash(const char *s, size_t len) {
   unsigned h = 2166136261u;
   for (size_t i = 0; i < len; i++) h = (h ^ (unsigned char)s[i]) * 16777619u;
   return h;
@@ -74,7 +74,7 @@ static unsigned name_hash(const char *s, size_t len) {
 
 static bg_sym *local(bg_scope *s, const char *name, size_t len) {
   if (!s->hcap) return NULL;
-  unsigned mask = (unsigned)s->hcap - 1, hv = name_hash(name, len);
+  unsigned mask = (unsigned)s->hcap - 1, hv = bg_name_hash(name, len);
   for (unsigned h = hv & mask;; h = (h + 1) & mask) {
     int k = s->hash[h].k;
     if (!k) return NULL;
@@ -120,7 +120,7 @@ static int declare(bg_model *m, bg_scope *s, const char *name, bg_sym_kind kind,
     s->nsyms--;
     return oom(m);
   }
-  unsigned mask = (unsigned)s->hcap - 1, hv = name_hash(name, len), k = hv & mask;
+  unsigned mask = (unsigned)s->hcap - 1, hv = bg_name_hash(name, len), k = hv & mask;
   while (s->hash[k].k) k = (k + 1) & mask;
   s->hash[k].k = s->nsyms;
   s->hash[k].hash = hv;

@@ -136,6 +136,9 @@ typedef struct bg_source {
   int nstmts;
 } bg_source;
 
+/* FNV-1a of a name's first len bytes: the hash of the scopes' and the subsystems' indexes. */
+unsigned bg_name_hash(const char *s, size_t len);
+
 /* The subsystem defined under this name, or NULL. */
 bg_subsys *bg_subsys_find(bg_model *m, const char *name);
 

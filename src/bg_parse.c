@@ -594,23 +594,17 @@ static int stmt_use(bg_parser *P, bg_stmt *s) {
 
 static int statement(bg_parser *P, stmt_vec *sv, int in_sub);
 
-static unsigned sub_hash(const char *s) {
-  unsigned h = 2166136261u;
-  for (; *s; s++) h = (h ^ (unsigned char)*s) * 16777619u;
-  return h;
-}
-
 bg_subsys *bg_subsys_find(bg_model *m, const char *name) {
   if (!m->subicap) return NULL;
   unsigned mask = (unsigned)m->subicap - 1;
-  for (unsigned k = sub_hash(name) & mask; m->subidx[k]; k = (k + 1) & mask)
+  for (unsigned k = bg_name_hash(name, strlen(name)) & mask; m->subidx[k]; k = (k + 1) & mask)
     if (strcmp(m->subs[m->subidx[k] - 1]->name, name) == 0) return m->subs[m->subidx[k] - 1];
   return NULL;
 }
 
 /* Index subs[i] (the table has room). */
 static void sub_index(bg_model *m, int i) {
-  unsigned mask = (unsigned)m->subicap - 1, k = sub_hash(m->subs[i]->name) & mask;
+  unsigned mask = (unsigned)m->subicap - 1, k = bg_name_hash(m->subs[i]->name, strlen(m->subs[i]->name)) & mask;
   while (m->subidx[k]) k = (k + 1) & mask;
   m->subidx[k] = i + 1;
 }
