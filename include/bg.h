@@ -95,6 +95,15 @@ BG_API int bg_model_input_index(const bg_model *m, const char *name);
 ** model's own expression).  fn is called with the model's user pointer. */
 BG_API int bg_model_set_input_value(bg_model *m, int i, double value);
 BG_API int bg_model_set_input_fn(bg_model *m, int i, double (*fn)(double t, void *ud), void *ud);
+/* Breakpoints of input i's function (call after bg_model_set_input_fn): the n times, in any
+** order, at which its value or its slope jumps (a step, the ends of a ramp or of a bump, the knots
+** of a table).  The array is copied; n may be 0 (smooth everywhere).  bg_model_simulate stops
+** the integration at every one inside the run and restarts after it, so no step crosses it,
+** and takes the function as smooth in between.  A function input that enters the state
+** equations with no breakpoints given bounds the step to 1/100 of the run instead (the engine
+** cannot see into it).  A later bg_model_set_input_fn or _value forgets them.  BG_ESTATE if
+** the input is not given by a function. */
+BG_API int bg_model_set_input_breaks(bg_model *m, int i, const double *t, int n);
 BG_API int bg_model_noutputs(const bg_model *m);
 BG_API const char *bg_model_output_name(const bg_model *m, int i);
 BG_API const char *bg_model_output_unit(const bg_model *m, int i);  /* "" if none given */
@@ -120,17 +129,26 @@ BG_API int bg_model_initial_state(const bg_model *m, double *x);
 
 /* ---- solving --------------------------------------------------------------------------- */
 
+/* Inputs between output times are never stepped over, and the answer does not depend on the
+** output grid: bg_model_simulate stops and restarts the integration at every breakpoint of the
+** equations in the run -- where a step, sign, abs, min, max, comparison or if switches on an
+** argument affine in t with known coefficients (t - t1, (t - t0)/w, ...), and the breakpoints
+** given for function inputs (bg_model_set_input_breaks) -- and bounds the step by the inputs'
+** time scale: a quarter of the shortest 1/|b| over the affine arguments a + b t of sin, exp,
+** tanh, ... (the bump exp(-((t - 0.5)/0.05)^2): 0.05 s, h <= 0.0125 s), and 1/100 of the run
+** when a function input with no breakpoints given enters the equations (docs/engine.md). */
 typedef struct {
   double rtol, atol;      /* defaults 1e-8, 1e-10 */
-  double h_max;           /* 0 = default: the output interval, at most (t_end - t0)/100, so a
-                          ** short input pulse is not stepped over */
-  long max_steps;         /* per output interval; 0 = default */
+  double h_max;           /* largest step; 0 = the default bound above, HUGE_VAL = none */
+  long max_steps;         /* per output interval (plus its length / h_max); 0 = default */
 } bg_sim_opts;
 
 /* Called at every output time with the state and the outputs; nonzero stops. */
 typedef int (*bg_sim_fn)(double t, const double *x, const double *y, void *ud);
 
-/* Integrate x (initial state in, final state out) from t0 to t_end with output every dt_out.
+/* Integrate x (initial state in, final state out) from t0 to t_end with output every dt_out
+** (dt_out <= 0: at t0 and t_end only).  A model with no states evaluates its outputs at the
+** output times (x may then be NULL).
 ** Energy: when energy is not NULL, energy[0..3) receive the source work, the dissipated work
 ** and the residual of the power balance (stored(t_end) - stored(t0) - source + dissipated). */
 BG_API int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, double *x,

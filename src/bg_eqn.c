@@ -346,8 +346,10 @@ int bg_params_evaluate(bg_model *m) {
     int rc = param_eval(m, i);
     if (rc) return rc;
   }
-  if (m->pval)
+  if (m->pval) {
     for (int i = 0; i < m->nparams; i++) m->pval[i] = m->params[i].value;
+    if (m->nfieldck) return bg_fields_check(m, m->pval);
+  }
   return 0;
 }
 
@@ -395,6 +397,103 @@ static bg_ex matrix_entry(eqb *E, int n, int i, int j) {
   bg_node_t *nd = &E->m->nodes[n];
   conv_ctx cx = {0, BG_EX_NONE, MODE_SIGNAL, NULL, n, "matrix"};
   return finite_or_fail(E, conv(E, nd->matrix[i * nd->n + j], nd->scope, &cx), &cx, &nd->matrix[i * nd->n + j]->loc);
+}
+
+/* ---- field matrices --------------------------------------------------------------------------
+** A C-field stores q^T K q / 2 and an I-field p^T M^-1 p / 2: a matrix that is not symmetric has
+** no such energy (and gives a system that gains energy from nowhere), so both are refused unless
+** K(i,j) = K(j,i).  Equal expressions are one DAG node; entries of parameters alone are compared
+** by value, to within FIELD_SYM_TOL times the matrix's largest entry (rounding of entries
+** computed from the parameters in different orders is 1e-16 relative; a physical asymmetry is
+** orders of magnitude above 1e-9), now and whenever the parameters change.  An R-field may be
+** non-symmetric: its antisymmetric part gyrates power between its ports without loss, and the
+** power it dissipates, f^T R f, is set by the symmetric part alone. */
+#define FIELD_SYM_TOL 1e-9
+
+static int field_param_only(const bg_dag *d, bg_ex e) {
+  return !bg_dag_depends(d, e, BG_OP_STATE, -1) && !bg_dag_depends(d, e, BG_OP_INPUT, -1) &&
+         !bg_dag_depends(d, e, BG_OP_TIME, -1) && !bg_dag_depends(d, e, BG_OP_UNKNOWN, -1);
+}
+
+static int field_asymmetric(bg_model *m, const bg_node_t *nd, int i, int j, const char *why) {
+  char c = nd->kind == BG_E_CF ? 'K' : 'M';
+  return bg_error(m, BG_EMODEL, &nd->matrix[j * nd->n + i]->loc,
+                  "%s '%s': matrix %c is not symmetric: %s; %s needs %c(i,j) = %c(j,i)", bg_ekind_synopsis(nd->kind),
+                  nd->name, c, why, nd->kind == BG_E_CF ? "the stored energy q^T K q / 2" : "the kinetic energy p^T M^-1 p / 2",
+                  c, c);
+}
+
+/* Entries K[i*n + j] of parameters alone, with parameter values p. */
+static int field_values_check(bg_model *m, int node, const bg_ex *K, const double *p) {
+  const bg_node_t *nd = &m->nodes[node];
+  int n = nd->n;
+  double big = 0;
+  for (int k = 0; k < n * n; k++) big = fmax(big, fabs(bg_dag_eval(m->dag, K[k], 0, NULL, p, NULL, NULL)));
+  for (int i = 0; i < n; i++)
+    for (int j = i + 1; j < n; j++) {
+      if (K[i * n + j] == K[j * n + i]) continue;
+      double a = bg_dag_eval(m->dag, K[i * n + j], 0, NULL, p, NULL, NULL);
+      double b = bg_dag_eval(m->dag, K[j * n + i], 0, NULL, p, NULL, NULL);
+      if (fabs(a - b) <= FIELD_SYM_TOL * big) continue;
+      char why[200];
+      char c = nd->kind == BG_E_CF ? 'K' : 'M';
+      snprintf(why, sizeof why, "%c(%d,%d) = %.9g but %c(%d,%d) = %.9g (tolerance %g of its largest entry)", c, i + 1,
+               j + 1, a, c, j + 1, i + 1, b, FIELD_SYM_TOL);
+      return field_asymmetric(m, nd, i, j, why);
+    }
+  return 0;
+}
+
+int bg_fields_check(bg_model *m, const double *p) {
+  for (int k = 0; k < m->nfieldck; k++) {
+    int rc = field_values_check(m, m->fieldck[k].node, m->fieldck[k].K, p);
+    if (rc) return rc;
+  }
+  return 0;
+}
+
+/* Every C- and I-field's matrix is symmetric: as expressions, or by value (kept in m->fieldck). */
+static int fields_symmetric(eqb *E) {
+  bg_model *m = E->m;
+  for (int n = 0; n < m->nnodes && !E->status; n++) {
+    bg_node_t *nd = &m->nodes[n];
+    if (nd->kind != BG_E_CF && nd->kind != BG_E_IF) continue;
+    int k = nd->n, by_value = 0;
+    bg_ex *K = bg_malloc(((size_t)k * (size_t)k + 1) * sizeof *K);
+    if (!K) return fail(E, BG_ENOMEM, NULL, "out of memory%s%s", "", "");
+    for (int i = 0; i < k * k && !E->status; i++) K[i] = matrix_entry(E, n, i / k, i % k);
+    for (int i = 0; i < k && !E->status; i++)
+      for (int j = i + 1; j < k && !E->status; j++) {
+        if (K[i * k + j] == K[j * k + i]) continue;
+        if (field_param_only(E->d, K[i * k + j]) && field_param_only(E->d, K[j * k + i])) {
+          by_value = 1;
+          continue;
+        }
+        char why[160];
+        char c = nd->kind == BG_E_CF ? 'K' : 'M';
+        snprintf(why, sizeof why, "%c(%d,%d) and %c(%d,%d) are different expressions of time, inputs or states", c,
+                 i + 1, j + 1, c, j + 1, i + 1);
+        E->status = field_asymmetric(m, nd, i, j, why);
+      }
+    if (!E->status && by_value) {
+      double *p = bg_malloc(((size_t)m->nparams + 1) * sizeof *p);
+      if (!p || bg_grow((void **)&m->fieldck, &m->nfieldck_cap, m->nfieldck + 1, sizeof *m->fieldck)) {
+        bg_free(p);
+        bg_free(K);
+        return fail(E, BG_ENOMEM, NULL, "out of memory%s%s", "", "");
+      }
+      for (int i = 0; i < m->nparams; i++) p[i] = m->params[i].value;
+      E->status = field_values_check(m, n, K, p);
+      bg_free(p);
+      if (!E->status) {
+        m->fieldck[m->nfieldck].node = n;
+        m->fieldck[m->nfieldck++].K = K;
+        continue;
+      }
+    }
+    bg_free(K);
+  }
+  return E->status;
 }
 
 /* Symbolic solve of A x = b (n x n, row-major DAG entries) by Gaussian elimination; x into b. */
@@ -730,6 +829,10 @@ int bg_equations(bg_model *m) {
     E->f_memo[b] = bg_dag_leaf(d, BG_OP_UNKNOWN, E->nz);
     E->nz++;
   }
+  if (fields_symmetric(E)) {
+    rc = E->status;
+    goto done;
+  }
   /* storage in derivative causality: an unknown for the effort it sets (I) or its flow (C) */
   for (int n = 0; n < m->nnodes && !E->status; n++) {
     bg_node_t *nd = &m->nodes[n];
@@ -841,11 +944,15 @@ int bg_equations(bg_model *m) {
   for (int k = 0; k < nx && !E->status; k++) {
     bg_node_t *nd = &m->nodes[m->xnode[k]];
     m->x0ex[k] = bg_dag_const(d, 0);
-    if (nd->init_ax && !m->xport[k]) {
+    int port = m->xport[k];   /* a field's state: its own init */
+    const bg_init *in = port ? (nd->init_field ? &nd->init_field[port - 1] : NULL) : NULL;
+    bg_ax *ax = port ? (in ? in->ax : NULL) : nd->init_ax;
+    if (ax) {
       char what[300];
-      snprintf(what, sizeof what, "the initial value of '%s'", nd->name);
+      if (port) snprintf(what, sizeof what, "the initial value of '%s.%d'", nd->name, port);
+      else snprintf(what, sizeof what, "the initial value of '%s'", nd->name);
       conv_ctx cx = {0, BG_EX_NONE, MODE_PARAM, what, 0, NULL};
-      m->x0ex[k] = conv(E, nd->init_ax, nd->init_scope, &cx);
+      m->x0ex[k] = conv(E, ax, port ? in->scope : nd->init_scope, &cx);
     }
   }
   /* residuals of the storage in derivative causality: they need the state derivatives and the

@@ -350,6 +350,7 @@ static int unit_factor(bg_model *m, const char *unit, const bg_loc *loc, double 
 }
 
 static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *args_use, bg_scope *args_scope);
+static int elab_init(bg_model *m, bg_scope *s, const bg_stmt *t);
 
 /* Declarations of one scope, then its instances, then its connections. */
 static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use, bg_scope *use_scope) {
@@ -515,18 +516,51 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
         }
         if (t->label && (rc = declare(m, s, t->label, BG_SYM_BOND, b, NULL, &t->name_loc))) return rc;
       }
-    } else if (t->kind == BG_ST_INIT) {
-      bg_sym *y;
-      if (bg_scope_lookup(s, t->name, &y, 0) || y->kind != BG_SYM_NODE)
-        return bg_error(m, BG_ENAME, &t->name_loc, "init of unknown storage element '%s'", t->name);
-      bg_node_t *nd = &m->nodes[y->index];
-      if (nd->kind != BG_E_I && nd->kind != BG_E_C)
-        return bg_error(m, BG_EMODEL, &t->name_loc, "init needs an I or C element; '%s' is a %s", t->name,
-                        bg_ekind_synopsis(nd->kind));
-      nd->init_ax = t->expr;
-      nd->init_scope = s;
+    } else if (t->kind == BG_ST_INIT && (rc = elab_init(m, s, t))) {
+      return rc;
     }
   }
+  return 0;
+}
+
+/* init := 'init' NAME '=' expr, where NAME is an I or C element, or FIELD.k for state k
+** (1..n) of a C- or I-field. */
+static int elab_init(bg_model *m, bg_scope *s, const bg_stmt *t) {
+  bg_sym *y;
+  long k = 0;
+  int found = bg_scope_lookup(s, t->name, &y, 0) == 0 && y->kind == BG_SYM_NODE;
+  const char *dot = strrchr(t->name, '.');
+  if (!found && dot && dot[1] >= '1' && dot[1] <= '9' && strspn(dot + 1, "0123456789") == strlen(dot + 1) &&
+      strlen(dot + 1) <= 6) {
+    char *base = bg_strndup(t->name, (size_t)(dot - t->name));
+    if (!base) return oom(m);
+    found = bg_scope_lookup(s, base, &y, 0) == 0 && y->kind == BG_SYM_NODE;
+    bg_free(base);
+    k = strtol(dot + 1, NULL, 10);
+  }
+  if (!found) return bg_error(m, BG_ENAME, &t->name_loc, "init of unknown storage element '%s'", t->name);
+  bg_node_t *nd = &m->nodes[y->index];
+  int field = nd->kind == BG_E_CF || nd->kind == BG_E_IF;
+  if (k > 0 && !field)
+    return bg_error(m, BG_EMODEL, &t->name_loc, "init of '%s': only a C- or I-field has numbered states; '%s' is a %s",
+                    t->name, nd->name, bg_ekind_synopsis(nd->kind));
+  if (k == 0 && field)
+    return bg_error(m, BG_EMODEL, &t->name_loc, "init of %s '%s' needs the state's number: init %s.1 = ... (states 1..%d)",
+                    bg_ekind_synopsis(nd->kind), t->name, t->name, nd->n);
+  if (k == 0 && nd->kind != BG_E_I && nd->kind != BG_E_C)
+    return bg_error(m, BG_EMODEL, &t->name_loc, "init needs an I or C element or a field state; '%s' is a %s", t->name,
+                    bg_ekind_synopsis(nd->kind));
+  if (k > nd->n)
+    return bg_error(m, BG_EMODEL, &t->name_loc, "init of '%s': %s '%s' has %d state%s", t->name, bg_ekind_synopsis(nd->kind),
+                    nd->name, nd->n, nd->n == 1 ? "" : "s");
+  if (!field) {
+    nd->init_ax = t->expr;
+    nd->init_scope = s;
+    return 0;
+  }
+  if (!nd->init_field && !(nd->init_field = bg_calloc((size_t)nd->n, sizeof *nd->init_field))) return oom(m);
+  nd->init_field[k - 1].ax = t->expr;
+  nd->init_field[k - 1].scope = s;
   return 0;
 }
 

@@ -204,6 +204,9 @@ typedef struct {
   double (*fn)(double, void *);
   void *fn_ud;
   int rate_used;        /* its time derivative entered a reduced storage element's equation */
+  double *breaks;       /* mode 2: the function's breakpoints (bg_model_set_input_breaks) */
+  int nbreaks;
+  int breaks_given;     /* the program said where the function is not smooth (nbreaks may be 0) */
 } bg_input;
 
 typedef struct {
@@ -220,6 +223,11 @@ typedef struct {
 ** junctions) are kept in small[] while they fit, else in a block of their own (port_bond,
 ** jbonds); bg_ports() and bg_jbonds() give the array either way. */
 #define BG_NODE_SMALL 4
+typedef struct bg_init {  /* one state's init statement */
+  bg_ax *ax;
+  bg_scope *scope;
+} bg_init;
+
 typedef struct {
   unsigned char kind;    /* bg_ekind */
   char law;
@@ -237,8 +245,11 @@ typedef struct {
   };
   int *port_bond;        /* per port: bond index, -1 free; NULL while in small[] */
   int *jbonds;           /* junctions: attached bonds; NULL while in small[] */
-  bg_ax *init_ax;        /* init statement, NULL = 0 */
-  bg_scope *init_scope;
+  union {
+    bg_ax *init_ax;      /* I, C: init statement, NULL = 0 */
+    bg_init *init_field; /* CF, IF: per state (n), ax NULL = 0; NULL while none is given */
+  };
+  bg_scope *init_scope;  /* I, C */
   int small[BG_NODE_SMALL];
 } bg_node_t;
 
@@ -319,6 +330,9 @@ struct bg_model {
   bg_ex *hoist_memo; int nhoist_memo;
   int njbuf;                 /* capacity of jbuf */
   struct bg_pending { char *name; double value; } *pending; int npending, cappending;
+  /* C- and I-fields whose matrix is symmetric only for some parameter values (K12 = a, K21 = b):
+  ** checked again whenever the parameters change (bg_fields_check) */
+  struct bg_fieldck { int node; bg_ex *K; } *fieldck; int nfieldck, nfieldck_cap;
 };
 
 /* elaborator (bg_graph.c) */
@@ -335,7 +349,9 @@ static inline int bg_storage_reducible(const bg_node_t *nd) {
 int bg_causality(bg_model *m);
 /* equations (bg_eqn.c) */
 int bg_equations(bg_model *m);
-int bg_params_evaluate(bg_model *m);
+int bg_params_evaluate(bg_model *m);   /* and bg_fields_check once compiled */
+/* The symmetry of the fields in m->fieldck with parameter values p: 0 or BG_EMODEL at the entry. */
+int bg_fields_check(bg_model *m, const double *p);
 int bg_jac_entries(bg_model *m, const bg_ex *roots, int nr, bg_op op, int nv, bg_ex **pe, int **pi, int **pj, int *pn);
 /* printers (bg_print.c) */
 const char *bg_leaf_name(void *ud, bg_op op, int index);

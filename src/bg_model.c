@@ -37,6 +37,7 @@ int bg_error(bg_model *m, int status, const bg_loc *loc, const char *fmt, ...) {
   vsnprintf(msg, sizeof msg, fmt, ap);
   va_end(ap);
   if (loc && loc->file) snprintf(m->errmsg, sizeof m->errmsg, "%s:%d:%d: error: %s", loc->file, loc->line, loc->col, msg);
+  else if (m->top) snprintf(m->errmsg, sizeof m->errmsg, "%s: error: %s", m->top->name, msg);   /* the model's file */
   else snprintf(m->errmsg, sizeof m->errmsg, "error: %s", msg);
   return status;
 }
@@ -73,10 +74,14 @@ void bg_model_free(bg_model **mp) {
   for (int i = 0; i < m->nnodes; i++) {
     bg_free(m->nodes[i].port_bond);
     bg_free(m->nodes[i].jbonds);
+    if (m->nodes[i].kind == BG_E_CF || m->nodes[i].kind == BG_E_IF) bg_free(m->nodes[i].init_field);
   }
+  for (int i = 0; i < m->nfieldck; i++) bg_free(m->fieldck[i].K);
+  bg_free(m->fieldck);
   bg_free(m->nodes);
   bg_free(m->bonds);
   bg_free(m->params);
+  for (int i = 0; i < m->ninputs; i++) bg_free(m->inputs[i].breaks);
   bg_free(m->inputs);
   bg_free(m->outputs);
   for (int i = 0; i < m->nproblems; i++) bg_free(m->problems[i].text);
@@ -300,6 +305,11 @@ static int compile_stages(bg_model *m) {
     m->params[k].value = m->pending[i].value;
   }
   if ((rc = bg_params_evaluate(m))) return rc;
+  if (m->nnodes == 0) {
+    bg_loc at = {m->top->name, 1, 1};
+    return bg_error(m, BG_EMODEL, &at, "the model has no elements: a bond graph needs at least one element and its bond "
+                    "(a file of subsystems only is imported by another, or instantiated with 'use')");
+  }
   if (!m->causal_done && (rc = bg_causality(m))) return rc;
   if ((rc = bg_equations(m))) return rc;
   m->pval = bg_calloc((size_t)m->nparams + 1, sizeof(double));
@@ -388,9 +398,18 @@ static int input_fixed(bg_model *m, int i) {
                   m->inputs[i].name);
 }
 
+/* A new value or function forgets the breakpoints given for the old one. */
+static void input_forget_breaks(bg_input *u) {
+  bg_free(u->breaks);
+  u->breaks = NULL;
+  u->nbreaks = 0;
+  u->breaks_given = 0;
+}
+
 int bg_model_set_input_value(bg_model *m, int i, double value) {
   if (!m || i < 0 || i >= m->ninputs) return BG_EARG;
   if (input_fixed(m, i)) return BG_ESTATE;
+  input_forget_breaks(&m->inputs[i]);
   m->inputs[i].mode = 1;
   m->inputs[i].value = value;
   return 0;
@@ -398,9 +417,27 @@ int bg_model_set_input_value(bg_model *m, int i, double value) {
 int bg_model_set_input_fn(bg_model *m, int i, double (*fn)(double, void *), void *ud) {
   if (!m || i < 0 || i >= m->ninputs) return BG_EARG;
   if (fn && input_fixed(m, i)) return BG_ESTATE;
+  input_forget_breaks(&m->inputs[i]);
   m->inputs[i].mode = fn ? 2 : 0;
   m->inputs[i].fn = fn;
   m->inputs[i].fn_ud = ud;
+  return 0;
+}
+int bg_model_set_input_breaks(bg_model *m, int i, const double *t, int n) {
+  if (!m || i < 0 || i >= m->ninputs || n < 0 || (n > 0 && !t)) return BG_EARG;
+  bg_input *u = &m->inputs[i];
+  if (u->mode != 2)
+    return bg_error(m, BG_ESTATE, NULL, "input '%s' is not given by a function: its breakpoints are the engine's to find "
+                    "(set the function first with bg_model_set_input_fn)", u->name);
+  for (int k = 0; k < n; k++)
+    if (!isfinite(t[k])) return bg_error(m, BG_EVALUE, NULL, "breakpoint %d of input '%s' is not a finite time", k + 1, u->name);
+  double *b = n ? bg_malloc((size_t)n * sizeof *b) : NULL;
+  if (n && !b) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  if (n) memcpy(b, t, (size_t)n * sizeof *b);
+  input_forget_breaks(u);
+  u->breaks = b;
+  u->nbreaks = n;
+  u->breaks_given = 1;
   return 0;
 }
 int bg_model_noutputs(const bg_model *m) { return m ? m->noutputs : 0; }
@@ -658,11 +695,94 @@ static int sim_out(double t, const double *x, void *ud) {
   return c->fn(t, x, c->y, c->ud);
 }
 
+/* ---- what the integration must not step over ---------------------------------------------
+** The breakpoints of the equations integrated (the state derivatives, and the two power sums
+** when the work is integrated too) in the run, found by bg_dag_time_breaks with every input
+** read through its own expression, its constant or, for a function, the breakpoints its
+** program gave (bg_model_set_input_breaks); and the default step bound: a quarter of the
+** shortest time scale found, and 1/100 of the run when a function input with no breakpoints
+** given enters the equations (the engine cannot see into it). */
+#define SCALE_STEP 0.25      /* h <= SCALE_STEP * time scale */
+#define OPAQUE_STEP 0.01     /* h <= OPAQUE_STEP * (t_end - t0) */
+
+static int sim_breaks(bg_model *m, double t0, double t_end, int energy, double **pbr, int *pnbr, double *ph) {
+  int nu = m->ninputs, nr = m->nx + (energy ? 2 : 0), nbr = 0, rc = 0;
+  bg_ex *roots = bg_malloc(((size_t)nr + 1) * sizeof *roots), *uex = bg_malloc(((size_t)nu + 1) * sizeof *uex);
+  double *uval = bg_malloc(((size_t)nu + 1) * sizeof *uval), *br = NULL, scale = HUGE_VAL, h = HUGE_VAL;
+  unsigned char *used = bg_calloc((size_t)nu + 1, 1);
+  if (roots && uex && uval && used) {
+    memcpy(roots, m->xdot, (size_t)m->nx * sizeof *roots);
+    if (energy) {
+      roots[m->nx] = m->p_src;
+      roots[m->nx + 1] = m->p_diss;
+    }
+    for (int i = 0; i < nu; i++) {
+      uex[i] = m->inputs[i].mode == 0 ? m->uex[i] : BG_EX_NONE;
+      uval[i] = m->inputs[i].mode == 1 ? m->inputs[i].value : NAN;
+    }
+    bg_time_view v = {m->pval, nu, uex, uval, t0, t_end};
+    if (bg_dag_time_breaks(m->dag, roots, nr, &v, &br, &nbr, &scale, used)) rc = BG_ENOMEM;
+  } else {
+    rc = BG_ENOMEM;
+  }
+  if (scale < HUGE_VAL) h = SCALE_STEP * scale;
+  for (int i = 0; i < nu && !rc; i++) {
+    bg_input *u = &m->inputs[i];
+    if (!used[i] || u->mode != 2) continue;
+    if (!u->breaks_given) {
+      h = fmin(h, OPAQUE_STEP * (t_end - t0));
+      continue;
+    }
+    double *nb = u->nbreaks ? bg_realloc(br, ((size_t)nbr + (size_t)u->nbreaks) * sizeof *nb) : br;
+    if (!nb) {
+      rc = BG_ENOMEM;
+      break;
+    }
+    br = nb;
+    for (int k = 0; k < u->nbreaks; k++)
+      if (u->breaks[k] > t0 && u->breaks[k] < t_end) br[nbr++] = u->breaks[k];
+  }
+  bg_free(roots);
+  bg_free(uex);
+  bg_free(uval);
+  bg_free(used);
+  if (rc) {
+    bg_free(br);
+    return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  }
+  *pbr = br;
+  *pnbr = nbr;
+  *ph = h < HUGE_VAL ? h : 0;
+  return 0;
+}
+
+/* A model with no states: its outputs, functions of the inputs and t, at the output times. */
+static int sim_outputs_only(bg_model *m, double t0, double t_end, double dt_out, bg_sim_fn fn, void *ud) {
+  double *y = bg_malloc(((size_t)m->noutputs + 1) * sizeof *y), x0 = 0, tol = dt_out > 0 ? 1e-6 * dt_out : 0;
+  if (!y) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
+  for (long k = 0;; k++) {
+    double t = t0;
+    int last = t_end == t0;
+    if (k > 0) {
+      t = dt_out > 0 ? t0 + (double)k * dt_out : t_end;
+      last = dt_out <= 0 || t >= t_end - tol;
+      if (last) t = t_end;
+    }
+    inputs_at(m, t);
+    bg_tape_eval(m->t_out, t, &x0, m->pval, m->uval, m->work, y);
+    if ((fn && fn(t, &x0, y, ud)) || last) break;
+  }
+  bg_free(y);
+  return 0;
+}
+
 int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, double *x, double t_end, double dt_out,
                       bg_sim_fn fn, void *ud, double energy[3]) {
   int rc = ready(m);
   if (rc) return rc;
-  if (!(t_end >= t0)) return bg_error(m, BG_EARG, NULL, "the end time must not be before the start time");
+  if (!(t_end >= t0) || !isfinite(t0) || !isfinite(t_end))
+    return bg_error(m, BG_EARG, NULL, "the end time must not be before the start time, and both must be finite");
+  if (m->nx == 0 && !energy) return sim_outputs_only(m, t0, t_end, dt_out, fn, ud);
   if (!m->t_jac && (rc = build_jac(m, m->xdot, m->nx, BG_OP_STATE, m->nx, &m->t_jac, &m->jac_i, &m->jac_j, &m->njac)))
     return rc;
   if (energy && (rc = power_tape(m))) return rc;
@@ -683,18 +803,22 @@ int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, double *x
   }
   bg_ode ode = {N, ode_rhs, ode_jac, &c, (const char *const *)m->xname};
   bg_solver_opts so = {0};
+  double h_auto = 0, *br = NULL;
+  if ((rc = sim_breaks(m, t0, t_end, energy != NULL, &br, &so.nbreaks, &h_auto))) {
+    bg_free(xx); bg_free(c.J); bg_free(c.y);
+    return rc;
+  }
+  so.breaks = br;
+  so.h_max = opts && opts->h_max > 0 ? opts->h_max : h_auto;   /* the grid plays no part */
   if (opts) {
     so.rtol = opts->rtol;
     so.atol = opts->atol;
-    so.h_max = opts->h_max;
     so.max_steps = opts->max_steps;
   }
-  /* without a finer output grid, bound the step to 1/100 of the run: a short input pulse
-  ** (a road bump) is then sampled instead of stepped over */
-  if (so.h_max <= 0 && !(dt_out > 0 && dt_out < (t_end - t0) / 100)) so.h_max = (t_end - t0) / 100;
   char err[600];
   err[0] = 0;
   rc = bg_ode_simulate(&ode, &so, t0, xx, t_end, dt_out, sim_out, &c, NULL, err, sizeof err);
+  bg_free(br);
   if (rc == 0) {
     memcpy(x, xx, (size_t)m->nx * sizeof(double));
     if (energy) {

@@ -284,6 +284,9 @@ struct bg_integrator {
   N_Vector y, ele, ewt;
   SUNMatrix A;
   SUNLinearSolver ls;
+  double *breaks;        /* opts.breaks, sorted, owned */
+  int nbreaks;
+  bg_solver_stats acc;   /* counts of the run's earlier segments (CVodeReInit clears CVODE's) */
   char cvmsg[256];       /* CVODE's last error message in this run */
   int rhs_rc;            /* last nonzero return of the user's rhs in this run */
   int bad_state;         /* state whose derivative was not finite, -1 if none */
@@ -342,8 +345,14 @@ void bg_integrator_free(bg_integrator **ip) {
   if (it->ele) N_VDestroy(it->ele);
   if (it->ewt) N_VDestroy(it->ewt);
   if (it->ctx) SUNContext_Free(&it->ctx);
+  bg_free(it->breaks);
   bg_free(it);
   *ip = NULL;
+}
+
+static int cmp_double(const void *a, const void *b) {
+  double x = *(const double *)a, y = *(const double *)b;
+  return x < y ? -1 : x > y;
 }
 
 static int integrator_create(const bg_ode *ode, const bg_solver_opts *opts, bg_integrator **out,
@@ -360,6 +369,15 @@ static int integrator_create(const bg_ode *ode, const bg_solver_opts *opts, bg_i
   it->ode = *ode;
   it->opts = opts_resolved(opts);
   it->bad_state = -1;
+  if (it->opts.nbreaks > 0 && it->opts.breaks) {
+    it->breaks = bg_malloc((size_t)it->opts.nbreaks * sizeof *it->breaks);
+    if (!it->breaks) goto nomem;
+    for (int i = 0; i < it->opts.nbreaks; i++)
+      if (isfinite(it->opts.breaks[i])) it->breaks[it->nbreaks++] = it->opts.breaks[i];
+    qsort(it->breaks, (size_t)it->nbreaks, sizeof *it->breaks, cmp_double);
+  }
+  it->opts.breaks = NULL;   /* not kept: the copy is it->breaks */
+  it->opts.nbreaks = 0;
   if (SUNContext_Create(NULL, &it->ctx) != 0) {
     it->ctx = NULL;
     goto nomem;
@@ -402,6 +420,7 @@ bg_integrator *bg_integrator_new(const bg_ode *ode, const bg_solver_opts *opts) 
   return it;
 }
 
+/* The run's counts: the earlier segments' and the current one's. */
 static void fill_stats(const bg_integrator *it, int started, bg_solver_stats *s) {
   long nfe = 0, nfels = 0;
   if (!s) return;
@@ -415,6 +434,12 @@ static void fill_stats(const bg_integrator *it, int started, bg_solver_stats *s)
   CVodeGetNumLinSolvSetups(it->cv, &s->lin_setups);
   CVodeGetNumErrTestFails(it->cv, &s->err_test_fails);
   CVodeGetNumNonlinSolvIters(it->cv, &s->nonlin_iters);
+  s->steps += it->acc.steps;
+  s->rhs_evals += it->acc.rhs_evals;
+  s->jac_evals += it->acc.jac_evals;
+  s->lin_setups += it->acc.lin_setups;
+  s->err_test_fails += it->acc.err_test_fails;
+  s->nonlin_iters += it->acc.nonlin_iters;
 }
 
 /* The one-line report of a failed CVode call. */
@@ -473,11 +498,44 @@ static void report_failure(bg_integrator *it, int flag, double tret, char *err, 
   }
 }
 
+/* ---- a run: segments between breakpoints, outputs on the grid --------------------------- */
+
+/* The end of the segment that starts at t: the first breakpoint after t + eps, or t_end when
+** none comes before t_end - eps (closer ones are merged with their neighbour: a pulse that
+** short moves the answer by less than eps times its height). */
+static double segment_end(const bg_integrator *it, int *ib, double t, double t_end, double eps) {
+  while (*ib < it->nbreaks && it->breaks[*ib] <= t + eps) (*ib)++;
+  return *ib < it->nbreaks && it->breaks[*ib] < t_end - eps ? it->breaks[*ib] : t_end;
+}
+
+/* Start a segment at (t, it->y) that no step leaves before t_stop. */
+static int segment_start(bg_integrator *it, double t, double t_stop, int first) {
+  if (!first) {   /* keep the finished segment's counts */
+    bg_solver_stats s;
+    fill_stats(it, 1, &s);
+    it->acc = s;
+  }
+  return CVodeReInit(it->cv, t, it->y) == CV_SUCCESS && CVodeSetStopTime(it->cv, t_stop) == CV_SUCCESS ? 0
+                                                                                                       : BG_ESOLVER;
+}
+
+/* CVode to tout from tprev; a bounded step needs (tout - tprev) / h_max steps on top of the
+** per-interval allowance. */
+static int advance(bg_integrator *it, double tprev, double tout, double *tret) {
+  if (it->opts.h_max > 0) {
+    double need = (tout - tprev) / it->opts.h_max;
+    long ms = it->opts.max_steps + (need < 1e12 ? (long)need + 1 : 1000000000000L);
+    CVodeSetMaxNumSteps(it->cv, ms);
+  }
+  it->have_rhs_fail = 0;
+  return CVode(it->cv, tout, it->y, tret, CV_NORMAL);
+}
+
 int bg_integrator_run(bg_integrator *it, double t0, double *x, double t_end, double dt_out,
                       bg_output_fn out, void *out_ud, bg_solver_stats *stats, char *err,
                       size_t errlen) {
-  int n, bad, rc;
-  double tol, *y;
+  int n, bad, rc, ib = 0;
+  double tol, eps, seg, tprev, *y;
   long k;
   if (err && errlen) err[0] = 0;
   if (stats) memset(stats, 0, sizeof *stats);
@@ -502,28 +560,49 @@ int bg_integrator_run(bg_integrator *it, double t0, double *x, double t_end, dou
   it->cvmsg[0] = 0;
   it->bad_state = -1;
   it->rhs_rc = 0;
+  memset(&it->acc, 0, sizeof it->acc);
   if (out && (rc = out(t0, x, out_ud)) != 0) return rc;
   if (t_end == t0) return 0;
 
   y = NV_DATA_S(it->y);
   memcpy(y, x, (size_t)n * sizeof *y);
-  if (CVodeReInit(it->cv, t0, it->y) != CV_SUCCESS ||
-      CVodeSetStopTime(it->cv, t_end) != CV_SUCCESS) {
+  /* breakpoints this close together, or to an end, are one (CVODE cannot start a segment of a
+  ** few ulps) */
+  eps = 1e-10 * fmax(t_end - t0, fmax(fabs(t0), fabs(t_end)));
+  seg = segment_end(it, &ib, t0, t_end, eps);
+  if (segment_start(it, t0, seg, 1)) {
     set_err(err, errlen, "cannot restart the integrator: %s", it->cvmsg);
     return BG_ESOLVER;
   }
   /* An output time this close to t_end is t_end (k*dt_out carries rounding). */
   tol = dt_out > 0 ? 1e-6 * dt_out : 0;
+  tprev = t0;
   for (k = 1;; k++) {
     double tout = t_end, tret = t0;
-    int last = 1, flag;
+    int last = 1, flag = CV_SUCCESS;
     if (dt_out > 0) {
       tout = t0 + (double)k * dt_out;
       last = tout >= t_end - tol;
       if (last) tout = t_end;
     }
-    it->have_rhs_fail = 0;
-    flag = CVode(it->cv, tout, it->y, &tret, CV_NORMAL);
+    /* every breakpoint before tout: integrate to it exactly, restart there */
+    for (;;) {
+      double to = seg < tout - eps ? seg : fmin(tout, seg);
+      flag = advance(it, tprev, to, &tret);
+      if (flag < 0) break;
+      tprev = to;
+      if (to < seg || seg >= t_end) break;
+      double next = segment_end(it, &ib, seg, t_end, eps);
+      if (segment_start(it, seg, next, 0)) {
+        set_err(err, errlen, "cannot restart the integrator at t = %.9g: %s", seg, it->cvmsg);
+        memcpy(x, y, (size_t)n * sizeof *y);
+        fill_stats(it, 1, stats);
+        return BG_ESOLVER;
+      }
+      int done = to >= tout - eps;
+      seg = next;
+      if (done) break;
+    }
     if (flag < 0) {
       report_failure(it, flag, tret, err, errlen);
       memcpy(x, y, (size_t)n * sizeof *y);

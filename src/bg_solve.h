@@ -25,8 +25,13 @@ typedef struct {
   double rtol;        /* default 1e-8 when <= 0 */
   double atol;        /* default 1e-10 when <= 0 (scalar absolute tolerance) */
   double h_max;       /* maximum step, 0 = unlimited */
-  long max_steps;     /* per output interval, default 100000 when <= 0 */
+  long max_steps;     /* per output interval, default 100000 when <= 0; with h_max the interval's
+                      ** length / h_max more */
   int max_order;      /* BDF order limit 1..5, default 5 when <= 0 */
+  const double *breaks;  /* nbreaks times (any order) at which the right-hand side jumps or has a
+                         ** kink: the integration stops at each one inside a run and restarts
+                         ** after it, so no step crosses it; copied by the integrator */
+  int nbreaks;
 } bg_solver_opts;
 
 typedef struct {

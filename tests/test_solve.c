@@ -138,7 +138,7 @@ static int chain_jac(double t, const double *x, double *J, void *ud) {
 
 static void test_decay(void **state) {
   bg_ode ode = {1, decay_rhs, NULL, NULL, NULL};
-  bg_solver_opts o = {1e-10, 1e-14, 0, 0, 0};
+  bg_solver_opts o = {1e-10, 1e-14, 0, 0, 0, NULL, 0};
   double x = 2.0;
   char err[256];
   bg_solver_stats st;
@@ -165,7 +165,7 @@ static int sho_out(double t, const double *x, void *ud) {
 static void test_harmonic_many_periods(void **state) {
   double w = 2.0 * PI * 1.5;
   bg_ode ode = {2, sho_rhs, NULL, &w, NULL};
-  bg_solver_opts o = {1e-11, 1e-13, 0, 0, 0};
+  bg_solver_opts o = {1e-11, 1e-13, 0, 0, 0, NULL, 0};
   double x[2] = {1, 0}, t_end = 20.0 / 1.5;  /* 20 periods */
   sho_check c = {w, 0, 0};
   char err[256];
@@ -180,7 +180,7 @@ static void test_harmonic_many_periods(void **state) {
 
 static void damped_case(int with_jac) {
   bg_ode ode = {2, damped_rhs, with_jac ? damped_jac : NULL, NULL, NULL};
-  bg_solver_opts o = {1e-10, 1e-12, 0, 0, 0};
+  bg_solver_opts o = {1e-10, 1e-12, 0, 0, 0, NULL, 0};
   double x[2] = {0, 0};
   char err[256];
   bg_solver_stats st;
@@ -204,7 +204,7 @@ static void test_damped_dq(void **state) {
 
 static void test_stiff(void **state) {
   bg_ode ode = {2, stiff_rhs, stiff_jac, NULL, NULL};
-  bg_solver_opts o = {1e-10, 1e-14, 0, 0, 0}, o8 = {1e-8, 1e-12, 0, 0, 0};
+  bg_solver_opts o = {1e-10, 1e-14, 0, 0, 0, NULL, 0}, o8 = {1e-8, 1e-12, 0, 0, 0, NULL, 0};
   double x[2] = {1, 1}, t = 1, want;
   char err[256];
   bg_solver_stats st;
@@ -223,7 +223,7 @@ static void test_stiff(void **state) {
 
 static void test_robertson(void **state) {
   bg_ode ode = {3, rober_rhs, rober_jac, NULL, NULL};
-  bg_solver_opts o = {1e-8, 1e-14, 0, 0, 0};
+  bg_solver_opts o = {1e-8, 1e-14, 0, 0, 0, NULL, 0};
   double y[3] = {1, 0, 0};
   char err[256];
   (void)state;
@@ -433,7 +433,7 @@ static void test_bad_args(void **state) {
 
 static void test_max_steps(void **state) {
   bg_ode ode = {2, damped_rhs, damped_jac, NULL, NULL};
-  bg_solver_opts o = {1e-10, 1e-12, 0, 20, 0};
+  bg_solver_opts o = {1e-10, 1e-12, 0, 20, 0, NULL, 0};
   double x[2] = {0, 0};
   char err[256];
   (void)state;
@@ -442,7 +442,7 @@ static void test_max_steps(void **state) {
   assert_non_null(strstr(err, "mxstep steps taken"));
   /* h_max bounds the step: 10 s with h <= 0.01 takes at least 1000 steps */
   {
-    bg_solver_opts o2 = {1e-6, 1e-8, 0.01, 0, 2};
+    bg_solver_opts o2 = {1e-6, 1e-8, 0.01, 0, 2, NULL, 0};
     bg_solver_stats st;
     x[0] = x[1] = 0;
     assert_int_equal(bg_ode_simulate(&ode, &o2, 0, x, 10, 0, NULL, NULL, &st, err, sizeof err), 0);
