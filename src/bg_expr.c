@@ -1124,8 +1124,15 @@ static int neg_spine(const printer *pr, bg_ex e) {
   }
 }
 
+/* A cut name is an atom, but for one that reads as a quotient ("d(q)/dt", "\frac{..}{..}"). */
+static int cut_level(const printer *pr, const char *name) {
+  if (pr->style == BG_STYLE_LATEX) return strncmp(name, "\\frac", 5) == 0 ? P_POW + 1 : P_ATOM;
+  return strchr(name, '/') ? P_MUL : P_ATOM;
+}
+
 static int level_of(const printer *pr, bg_ex e) {
-  if (cut_name(pr, e)) return P_ATOM;
+  const char *cn = cut_name(pr, e);
+  if (cn) return cut_level(pr, cn);
   const bg_node *n = &pr->d->nodes[e];
   switch (n->op) {
   case BG_OP_CONST: {
@@ -1302,7 +1309,10 @@ static void print_node(printer *pr, bg_ex e, int level) {
   char buf[96];
   const char *cn = cut_name(pr, e);
   if (cn) {
+    int paren = level > 0 && cut_level(pr, cn) < level, latex = pr->style == BG_STYLE_LATEX;
+    if (paren) put(pr, latex ? "\\left(" : "(");
     put(pr, cn);
+    if (paren) put(pr, latex ? "\\right)" : ")");
     return;
   }
   if (n->op == BG_OP_CONST) {

@@ -795,11 +795,11 @@ int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, double *x
     bg_free(xx); bg_free(c.J); bg_free(c.y);
     return bg_error(m, BG_ENOMEM, NULL, "out of memory");
   }
-  memcpy(xx, x, (size_t)m->nx * sizeof(double));
+  if (m->nx) memcpy(xx, x, (size_t)m->nx * sizeof(double));
   double e0 = 0;
   if (energy) {
     xx[m->nx] = xx[m->nx + 1] = 0;
-    bg_model_energy(m, t0, x, &e0, NULL, NULL);
+    bg_model_energy(m, t0, m->nx ? x : xx, &e0, NULL, NULL);
   }
   bg_ode ode = {N, ode_rhs, ode_jac, &c, (const char *const *)m->xname};
   bg_solver_opts so = {0};
@@ -820,10 +820,10 @@ int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, double *x
   rc = bg_ode_simulate(&ode, &so, t0, xx, t_end, dt_out, sim_out, &c, NULL, err, sizeof err);
   bg_free(br);
   if (rc == 0) {
-    memcpy(x, xx, (size_t)m->nx * sizeof(double));
+    if (m->nx) memcpy(x, xx, (size_t)m->nx * sizeof(double));
     if (energy) {
       double e1 = 0;
-      bg_model_energy(m, t_end, x, &e1, NULL, NULL);
+      bg_model_energy(m, t_end, m->nx ? x : xx, &e1, NULL, NULL);
       energy[0] = xx[m->nx];
       energy[1] = xx[m->nx + 1];
       energy[2] = e1 - e0 - energy[0] + energy[1];

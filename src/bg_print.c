@@ -65,16 +65,27 @@ const char *bg_leaf_name(void *ud, bg_op op, int index) {
 
 static int compiled(const bg_model *m) { return m && m->compiled; }
 
+/* A bond's end as the text writes it: the node, and the port of a two-port or field ("gear.2"). */
+static const char *bond_end(const bg_model *m, int node, int port, char *buf, size_t n) {
+  const bg_node_t *nd = &m->nodes[node];
+  int numbered = nd->kind == BG_E_CF || nd->kind == BG_E_IF || nd->kind == BG_E_RF || (nd->n > 1 && nd->kind != BG_E_J0 &&
+                                                                                    nd->kind != BG_E_J1);
+  if (port > 0 && numbered) snprintf(buf, n, "%s.%d", nd->name, port);
+  else snprintf(buf, n, "%s", m->nodes[node].name);
+  return buf;
+}
+
 int bg_model_print_causality(const bg_model *m, FILE *out) {
   if (!m || !m->causal_done) return BG_ESTATE;
   fprintf(out, "bonds (%d):\n", m->nbonds);
   for (int b = 0; b < m->nbonds; b++) {
     const bg_bond *bd = &m->bonds[b];
-    const char *t = m->nodes[bd->tail].name, *h = m->nodes[bd->head].name;
+    char tb[600], hb[600];
+    const char *t = bond_end(m, bd->tail, bd->tail_port, tb, sizeof tb), *h = bond_end(m, bd->head, bd->head_port, hb, sizeof hb);
     const char *setter = bd->eside == BG_CAUSE_TAIL ? t : bd->eside == BG_CAUSE_HEAD ? h : "(none)";
     const char *other = bd->eside == BG_CAUSE_TAIL ? h : t;
-    fprintf(out, "  %3d  %s%s%s -> %s%s  effort set by %s, flow set by %s%s%s\n", b + 1, bd->label ? bd->label : "",
-            bd->label ? ": " : "", t, h, "", setter, other, bd->loop_var >= 0 ? "  [algebraic loop variable]" : "",
+    fprintf(out, "  %3d  %s%s%s -> %s  effort set by %s, flow set by %s%s%s\n", b + 1, bd->label ? bd->label : "",
+            bd->label ? ": " : "", t, h, setter, other, bd->loop_var >= 0 ? "  [algebraic loop variable]" : "",
             bd->conflict ? "  [CONFLICT]" : "");
   }
   fprintf(out, "states (%d):\n", m->nx);
@@ -115,9 +126,10 @@ int bg_model_print_causality(const bg_model *m, FILE *out) {
 }
 
 /* Printing in the Appendix's style: inside the other equations, the rate of a compliance's
-** displacement (a damper's velocity, say) is written dq_NAME/dt, as the paper writes q-dot,
-** instead of being expanded.  The DAG is hash-consed, so "the same expression" is "the same
-** node". */
+** displacement (a damper's velocity, say) is written d(q_NAME)/dt, as the paper writes q-dot,
+** instead of being expanded; the printer treats it as the quotient it reads as, so a power or
+** a divisor of it is parenthesized: c3*(d(q_s)/dt)^3.  LaTeX: \frac{\mathrm{d}q}{\mathrm{d}t}.
+** The DAG is hash-consed, so "the same expression" is "the same node". */
 typedef struct {
   const bg_model *m;
   int latex;
@@ -135,8 +147,8 @@ static const char *cut_rates(void *ud, bg_ex e) {
     if (m->xdot[k] != e || m->xname[k][0] != 'q') continue;
     if (c->latex) {
       namer_ctx nc = {m, 1, {{0}}, 0};
-      snprintf(c->buf, sizeof c->buf, "\\dot{%s}", bg_leaf_name(&nc, BG_OP_STATE, k));
-    } else snprintf(c->buf, sizeof c->buf, "d%s/dt", m->xname[k]);
+      snprintf(c->buf, sizeof c->buf, "\\frac{\\mathrm{d}%s}{\\mathrm{d}t}", bg_leaf_name(&nc, BG_OP_STATE, k));
+    } else snprintf(c->buf, sizeof c->buf, "d(%s)/dt", m->xname[k]);
     return c->buf;
   }
   return NULL;
@@ -152,11 +164,11 @@ int bg_model_print_equations(const bg_model *m, FILE *out, bg_print_format fmt) 
     cc.self = m->xdot[k];
     if (fmt == BG_PRINT_LATEX) {
       const char *nm = bg_leaf_name(&c, BG_OP_STATE, k);
-      fprintf(out, "\\dot{%s} &= ", nm);
+      fprintf(out, "\\frac{\\mathrm{d}%s}{\\mathrm{d}t} &= ", nm);
       bg_dag_print_cut(m->dag, m->xdot[k], out, st, bg_leaf_name, &c, cut_rates, &cc);
       fprintf(out, " \\\\\n");
     } else {
-      fprintf(out, "d%s/dt = ", m->xname[k]);
+      fprintf(out, "d(%s)/dt = ", m->xname[k]);
       bg_dag_print_cut(m->dag, m->xdot[k], out, st, bg_leaf_name, &c, cut_rates, &cc);
       fprintf(out, "\n");
     }

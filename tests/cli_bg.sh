@@ -36,8 +36,11 @@ check "check quarter_car: lists every bond" [ $missing -eq 0 ]
 LOG=$TMP/eq.out
 "$BG" equations "$EX/quarter_car.bg" > "$LOG" 2>&1
 check "equations: exit 0" [ $? -eq 0 ]
-check "equations: dp_ lines" grep -q 'dp_ms' "$LOG"
-check "equations: dq_ lines" grep -q 'dq_tyre' "$LOG"
+check "equations: d(p_ms)/dt line" grep -q '^d(p_ms)/dt = ' "$LOG"
+check "equations: d(q_tyre)/dt line" grep -q '^d(q_tyre)/dt = ' "$LOG"
+# a compliance's rate inside another equation reads as the quotient it is
+check "equations: d(q_spring)/dt as a factor" grep -q 'b_s\*(d(q_spring)/dt)' "$LOG"
+check "equations: no dq_NAME/dt" sh -c "! grep -q 'dq_\|dp_' '$LOG'"
 
 # ---- bg simulate: CSV --------------------------------------------------------------------
 LOG=$TMP/sim.log

@@ -50,7 +50,7 @@ check "modes --speed text" '[ $? -eq 0 ] && grep -q "100 km/h" "$T/modes.txt"'
 
 # ---- equations, graph ----
 "$CTBA" equations >"$T/eq.txt" 2>"$T/err"
-check "equations" '[ $? -eq 0 ] && grep -q "^dp_" "$T/eq.txt"'
+check "equations" '[ $? -eq 0 ] && grep -q "^d(p_[^)]*)/dt = " "$T/eq.txt" && ! grep -q "dq_\|dp_" "$T/eq.txt"'
 "$CTBA" graph --out "$T/graph" --quiet >"$T/out" 2>"$T/err"
 check "graph --out" '[ $? -eq 0 ] && ls "$T/graph"/*.dot >/dev/null 2>&1'
 

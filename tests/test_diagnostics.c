@@ -107,6 +107,28 @@ static const diag_case cases[] = {
      {{4, 6}}, "'massx'"},
     {"bond to itself", "1 j\nI mass m = 1\nbond j -> mass\nbond j -> j\n", BG_EMODEL, {{4, 6}, {4, 11}},
      "'j'"},
+    /* a model with no elements, even with parameters and outputs, is refused at its start */
+    {"empty model", "", BG_EMODEL, {{1, 1}}, "no elements"},
+    {"model of parameters only", "# nothing here\nparam a = 1\noutput y = a*t\n", BG_EMODEL, {{1, 1}},
+     "no elements"},
+    /* a C- or I-field stores energy only with a symmetric matrix: refused at the entry below
+    ** the diagonal that differs, naming the field */
+    {"C-field not symmetric", "CF c K = [1, 2; 3, 4]\nSF f1 f = 0\nSF f2 f = 0\nbond f1 -> c.1\nbond f2 -> c.2\n",
+     BG_EMODEL, {{1, 17}}, "'c'"},
+    {"I-field not symmetric", "IF w M = [2, 1; 0.5, 3]\nSE e1 e = 0\nSE e2 e = 0\nbond e1 -> w.1\nbond e2 -> w.2\n",
+     BG_EMODEL, {{1, 17}}, "'w'"},
+    {"C-field not symmetric by its parameters",
+     "param a = 1\nparam b = 2\nCF c K = [1, a; b, 4]\nSF f1 f = 0\nSF f2 f = 0\nbond f1 -> c.1\nbond f2 -> c.2\n",
+     BG_EMODEL, {{3, 17}}, "'c'"},
+    {"C-field not symmetric in time", "CF c K = [1, t; 2*t, 4]\nSF f1 f = 0\nSF f2 f = 0\nbond f1 -> c.1\n"
+     "bond f2 -> c.2\n", BG_EMODEL, {{1, 17}, {1, 18}}, "'c'"},
+    /* init of a field's state: F.k with k in 1..n */
+    {"init of a field without the state's number", "CF c K = [1, 0; 0, 1]\nSF f1 f = 0\nSF f2 f = 0\n"
+     "bond f1 -> c.1\nbond f2 -> c.2\ninit c = 1\n", BG_EMODEL, {{6, 6}}, "c.1"},
+    {"init of a field state out of range", "CF c K = [1, 0; 0, 1]\nSF f1 f = 0\nSF f2 f = 0\n"
+     "bond f1 -> c.1\nbond f2 -> c.2\ninit c.3 = 1\n", BG_EMODEL, {{6, 6}}, "'c.3'"},
+    {"init of a numbered state of a one-port", "1 j\nI mass m = 1\nbond j -> mass\ninit mass.1 = 1\n", BG_EMODEL,
+     {{4, 6}}, "'mass.1'"},
 };
 
 #define NCASES (sizeof cases / sizeof cases[0])

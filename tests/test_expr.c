@@ -757,6 +757,107 @@ static int oom_workload(void) {
   return rc;
 }
 
+/* ---- breakpoints and time scales ------------------------------------------------------------ */
+
+/* Every breakpoint of one root, sorted, into want-sized comparison. */
+static void expect_breaks(bg_dag *d, bg_ex e, const bg_time_view *v, const double *want, int nwant, double want_scale) {
+  double *br, scale;
+  int n;
+  assert_int_equal(bg_dag_time_breaks(d, &e, 1, v, &br, &n, &scale, NULL), 0);
+  for (int i = 1; i < n; i++)   /* insertion sort: a handful */
+    for (int j = i; j > 0 && br[j - 1] > br[j]; j--) {
+      double t = br[j];
+      br[j] = br[j - 1];
+      br[j - 1] = t;
+    }
+  if (n != nwant) fail_msg("%d breakpoints, want %d (first %g)", n, nwant, n ? br[0] : NAN);
+  /* crossings are -c0/c1 of coefficients folded in double: a few ulps */
+  for (int i = 0; i < n; i++)
+    if (!(fabs(br[i] - want[i]) <= 1e-14 * fabs(want[i]))) fail_msg("breakpoint %d: %.17g, want %.17g", i, br[i], want[i]);
+  if (!(scale == want_scale || fabs(scale - want_scale) <= 1e-14 * want_scale))
+    fail_msg("time scale %.17g, want %.17g", scale, want_scale);
+  bg_free(br);
+}
+
+static void test_time_breaks(void **state) {
+  (void)state;
+  bg_dag *d = bg_dag_new();
+  assert_non_null(d);
+  bg_ex t = bg_dag_leaf(d, BG_OP_TIME, 0), x = bg_dag_leaf(d, BG_OP_STATE, 0);
+  bg_ex p0 = bg_dag_leaf(d, BG_OP_PARAM, 0), p1 = bg_dag_leaf(d, BG_OP_PARAM, 1);
+  bg_ex u0 = bg_dag_leaf(d, BG_OP_INPUT, 0), u1 = bg_dag_leaf(d, BG_OP_INPUT, 1), u2 = bg_dag_leaf(d, BG_OP_INPUT, 2);
+  const double p[2] = {0.3, 0.05};
+  /* input 0 stands for step(t - p0), input 1 is the constant 2, input 2 an opaque function */
+  bg_ex uex[3] = {bg_dag_op(d, BG_OP_STEP, bg_dag_sub(d, t, p0), BG_EX_NONE, BG_EX_NONE), BG_EX_NONE, BG_EX_NONE};
+  const double uval[3] = {NAN, 2, NAN};
+  bg_time_view v = {p, 3, uex, uval, 0, 10};
+#define K(c) bg_dag_const(d, c)
+#define OP1(o, a) bg_dag_op(d, BG_OP_##o, a, BG_EX_NONE, BG_EX_NONE)
+#define OP2(o, a, b) bg_dag_op(d, BG_OP_##o, a, b, BG_EX_NONE)
+  /* a pulse of parameters: step(t - p0) * step(p0 + p1 - t) */
+  bg_ex pulse = bg_dag_mul(d, OP1(STEP, bg_dag_sub(d, t, p0)), OP1(STEP, bg_dag_sub(d, bg_dag_add(d, p0, p1), t)));
+  expect_breaks(d, pulse, &v, (double[]){0.3, 0.35}, 2, HUGE_VAL);
+  /* min, max, abs, sign, comparisons, if, sqrt: each switch, scaled and shifted */
+  expect_breaks(d, OP2(MIN, t, K(2)), &v, (double[]){2}, 1, HUGE_VAL);
+  expect_breaks(d, OP2(MAX, bg_dag_mul(d, K(3), t), bg_dag_add(d, t, K(4))), &v, (double[]){2}, 1, HUGE_VAL);
+  expect_breaks(d, OP1(ABS, bg_dag_div(d, bg_dag_sub(d, t, K(1)), p1)), &v, (double[]){1}, 1, HUGE_VAL);
+  expect_breaks(d, OP1(SIGN, bg_dag_sub(d, K(7), t)), &v, (double[]){7}, 1, HUGE_VAL);
+  expect_breaks(d, bg_dag_op(d, BG_OP_IF, OP2(GT, t, K(3)), x, K(0)), &v, (double[]){3}, 1, HUGE_VAL);
+  expect_breaks(d, OP1(SQRT, bg_dag_sub(d, t, K(5))), &v, (double[]){5}, 1, 1);
+  /* outside the interval, or not switching in t: nothing */
+  expect_breaks(d, OP1(STEP, bg_dag_sub(d, t, K(12))), &v, NULL, 0, HUGE_VAL);
+  expect_breaks(d, OP1(STEP, bg_dag_sub(d, x, K(1))), &v, NULL, 0, HUGE_VAL);          /* a state event */
+  expect_breaks(d, OP1(STEP, bg_dag_sub(d, u1, K(1))), &v, NULL, 0, HUGE_VAL);         /* a constant */
+  expect_breaks(d, OP1(STEP, bg_dag_sub(d, u2, K(1))), &v, NULL, 0, HUGE_VAL);         /* opaque */
+  /* through an input's expression, inside a product with a state */
+  expect_breaks(d, bg_dag_mul(d, x, u0), &v, (double[]){0.3}, 1, HUGE_VAL);
+  /* time scales: the bump exp(-((t - 0.5)/p1)^2) has p1; sin(2 pi 4 t) 1/(8 pi); a polynomial and
+  ** a piecewise constant have none; a switch on a non-affine function of t gives its scale */
+  bg_ex a = bg_dag_div(d, bg_dag_sub(d, t, K(0.5)), p1);
+  expect_breaks(d, OP1(EXP, bg_dag_neg(d, OP2(POW, a, K(2)))), &v, NULL, 0, 0.05);
+  expect_breaks(d, OP1(SIN, bg_dag_mul(d, K(8 * 3.14159265358979323846), t)), &v, NULL, 0, 1 / (8 * 3.14159265358979323846));
+  expect_breaks(d, bg_dag_add(d, OP2(POW, t, K(3)), bg_dag_mul(d, t, t)), &v, NULL, 0, HUGE_VAL);
+  expect_breaks(d, OP1(STEP, OP2(POW, bg_dag_mul(d, K(4), t), K(2))), &v, NULL, 0, 0.25);
+  expect_breaks(d, bg_dag_div(d, K(1), bg_dag_add(d, K(1), OP2(POW, a, K(2)))), &v, NULL, 0, 0.05);
+  /* every input reached is reported */
+  unsigned char used[3] = {0, 0, 0};
+  bg_ex roots[2] = {bg_dag_mul(d, x, u0), u2};
+  double *br, scale;
+  int n;
+  assert_int_equal(bg_dag_time_breaks(d, roots, 2, &v, &br, &n, &scale, used), 0);
+  assert_true(used[0] && !used[1] && used[2]);
+  bg_free(br);
+#undef K
+#undef OP1
+#undef OP2
+  bg_dag_free(d);
+}
+
+/* A cut name that reads as a quotient is parenthesized where a quotient would be. */
+static const char *cut_rate(void *ud, bg_ex e) {
+  const bg_ex *which = ud;
+  return e == *which ? "d(q)/dt" : NULL;
+}
+
+static void test_print_cut_quotient(void **state) {
+  (void)state;
+  bg_dag *d = bg_dag_new();
+  assert_non_null(d);
+  bg_ex q = bg_dag_div(d, bg_dag_leaf(d, BG_OP_STATE, 1), bg_dag_leaf(d, BG_OP_PARAM, 2));
+  bg_ex e = bg_dag_add(d, bg_dag_mul(d, bg_dag_leaf(d, BG_OP_PARAM, 0), bg_dag_op(d, BG_OP_POW, q, bg_dag_const(d, 3), BG_EX_NONE)),
+                       bg_dag_div(d, bg_dag_leaf(d, BG_OP_PARAM, 1), q));
+  e = bg_dag_add(d, e, q);
+  FILE *f = tmpfile();
+  assert_non_null(f);
+  bg_dag_print_cut(d, e, f, BG_STYLE_PLAIN, test_namer, NULL, cut_rate, &q);
+  char buf[256];
+  rewind(f);
+  buf[fread(buf, 1, sizeof buf - 1, f)] = 0;
+  fclose(f);
+  assert_string_equal(buf, "k_s*(d(q)/dt)^3 + b_s/(d(q)/dt) + d(q)/dt");
+  bg_dag_free(d);
+}
+
 static void test_out_of_memory(void **state) {
   (void)state;
   bg_mem_fail_after(0);
@@ -792,6 +893,8 @@ int main(void) {
     cmocka_unit_test(test_tape_native_matches_interpreter),
     cmocka_unit_test(test_emit_c_compiles),
     cmocka_unit_test(test_mem_large_blocks),
+    cmocka_unit_test(test_time_breaks),
+    cmocka_unit_test(test_print_cut_quotient),
     cmocka_unit_test(test_out_of_memory),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);

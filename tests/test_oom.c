@@ -29,6 +29,11 @@ static const char *model =
     "bond loop -> r1\nbond loop -> r2\nC kl k = 100\nbond jl -> kl\n"
     "output v = flow(body) m/s\noutput f = effort(c.js) N\n";
 
+static double kerb_velocity(double t, void *ud) {
+  (void)ud;
+  return t >= 0.2 && t < 0.25 ? 0.4 : 0;
+}
+
 /* Every public call in sequence; returns the first failing status (0 if all succeeded). */
 static int run_all(void) {
   bg_model *m = bg_model_new();
@@ -45,6 +50,12 @@ static int run_all(void) {
   if (!rc) rc = bg_model_output_jacobian(m, 0, x, J, B);
   if (!rc) rc = bg_model_energy(m, 0, x, &E[0], &E[1], &E[2]);
   if (!rc) rc = bg_model_simulate(m, NULL, 0, x, 1.0, 0.1, NULL, NULL, E);
+  /* a function input with its breakpoints (a kerb), integrated piecewise */
+  static const double kerb[2] = {0.2, 0.25};
+  if (!rc) rc = bg_model_set_input_fn(m, 0, kerb_velocity, NULL);
+  if (!rc) rc = bg_model_set_input_breaks(m, 0, kerb, 2);
+  if (!rc) rc = bg_model_simulate(m, NULL, 0, x, 0.5, 0.1, NULL, NULL, NULL);
+  if (!rc) rc = bg_model_set_input_fn(m, 0, NULL, NULL);
   if (!rc) rc = bg_model_equilibrium(m, 0, x);
   double re[16], im[16];
   if (!rc) rc = bg_model_modes(m, 0, x, re, im, NULL);

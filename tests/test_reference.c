@@ -428,19 +428,72 @@ static void test_quarter_car_jacobian(void **st) {
   bg_model_free(&m);
 }
 
+static int compile_text(const char *name, const char *text, bg_model **out);
+
+/* The line of s that starts with head, spaces removed (static buffer), or NULL. */
+static const char *line_of(const char *s, const char *head) {
+  static char buf[4096];
+  for (const char *p = s; p && *p; p = strchr(p, '\n') ? strchr(p, '\n') + 1 : NULL) {
+    if (strncmp(p, head, strlen(head)) != 0) continue;
+    size_t n = 0;
+    for (; *p && *p != '\n' && n + 1 < sizeof buf; p++)
+      if (*p != ' ') buf[n++] = *p;
+    buf[n] = 0;
+    return buf;
+  }
+  return NULL;
+}
+
+/* Printed equations: a state's rate reads d(x)/dt (not dx/dt, which reads as a quotient by dt),
+** and inside another equation it is the quotient it reads as, parenthesized as a factor, a
+** divisor or a base.  The expected lines are case 4's hand-derived equations (qc_hand_rhs), in
+** the engine's spelling; spaces are ignored, a changed term is not. */
 static void test_quarter_car_printed(void **st) {
   (void)st;
   bg_model *m = load(EX("quarter_car.bg"));
   char *s = capture(print_eq_text, m);
-  static const char *const want[] = {"q_tyre", "p_mu", "q_spring", "p_ms", "dp_", "dq_"};
-  for (size_t k = 0; k < sizeof want / sizeof want[0]; k++)
-    if (!strstr(s, want[k])) fail_msg("equations lack '%s':\n%s", want[k], s);
+  static const char *const want[][2] = {
+      {"d(q_tyre)/dt = ", "d(q_tyre)/dt=v_r-p_mu/m_u"},
+      {"d(q_spring)/dt = ", "d(q_spring)/dt=p_mu/m_u-p_ms/m_s"},
+      {"d(p_ms)/dt = ", "d(p_ms)/dt=k_s*q_spring+b_s*(d(q_spring)/dt)"},
+  };
+  for (size_t k = 0; k < sizeof want / sizeof want[0]; k++) {
+    const char *l = line_of(s, want[k][0]);
+    if (!l || strcmp(l, want[k][1]) != 0) fail_msg("want '%s', got '%s' in:\n%s", want[k][1], l ? l : "(none)", s);
+  }
+  const char *l = line_of(s, "d(p_mu)/dt = ");
+  static const char *const terms[] = {"k_t*q_tyre", "k_s*q_spring", "b_s*(d(q_spring)/dt)"};
+  for (size_t k = 0; k < 3; k++)
+    if (!l || !strstr(l, terms[k])) fail_msg("d(p_mu)/dt lacks '%s':\n%s", terms[k], s);
+  if (strstr(s, "dq_") || strstr(s, "dp_")) fail_msg("a rate printed as dq_NAME/dt:\n%s", s);
   free(s);
+  /* LaTeX: a fraction on the left and inside */
   FILE *f = tmpfile();
   assert_non_null(f);
   assert_int_equal(bg_model_print_equations(m, f, BG_PRINT_LATEX), BG_OK);
-  assert_true(ftell(f) > 0);
+  long len = ftell(f);
+  assert_true(len > 0);
+  rewind(f);
+  char *tex = calloc((size_t)len + 1, 1);
+  assert_non_null(tex);
+  assert_int_equal(fread(tex, 1, (size_t)len, f), (size_t)len);
   fclose(f);
+  if (!strstr(tex, "\\frac{\\mathrm{d}p_{\\mathrm{mu}}}{\\mathrm{d}t} &= ") ||
+      !strstr(tex, "b_{\\mathrm{s}} \\frac{\\mathrm{d}q_{\\mathrm{spring}}}{\\mathrm{d}t}") || strstr(tex, "\\dot"))
+    fail_msg("LaTeX derivatives:\n%s", tex);
+  free(tex);
+  bg_model_free(&m);
+
+  /* a nonlinear damper on the spring's rate: its cube is (d(q)/dt)^3, not dq/dt^3 */
+  static const char *const cubic =
+      "param c3 = 0.5\nSE F e = 1\nI mass m = 2\nC spr k = 3\nR damp e = c3*f^3\n1 jm\n0 js\n1 jrel\n"
+      "bond F -> jm\nbond jm -> mass\nbond jm -> js\nbond js -> jrel\nbond jrel -> spr\nbond jrel -> damp\n";
+  int rc = compile_text("cubic.bg", cubic, &m);
+  if (rc != BG_OK) fail_msg("cubic.bg: %s", bg_model_errmsg(m));
+  s = capture(print_eq_text, m);
+  l = line_of(s, "d(p_mass)/dt = ");
+  if (!l || !strstr(l, "c3*(d(q_spr)/dt)^3")) fail_msg("want c3*(d(q_spr)/dt)^3 in:\n%s", s);
+  free(s);
   bg_model_free(&m);
 }
 

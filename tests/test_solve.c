@@ -3,7 +3,8 @@
 **
 ** Integration: exponential decay, harmonic and damped oscillators (closed form), a stiff
 ** linear system (closed form, and a bound on the step count that only an implicit method
-** meets), Robertson's kinetics (reference values).  Failure paths: fatal and NaN right-hand
+** meets), Robertson's kinetics (reference values), a 10 ms force pulse met exactly at its
+** breakpoints, a long run to the static deflection.  Failure paths: fatal and NaN right-hand
 ** sides, bad arguments, out of memory.  Equilibria: nonlinear, singular (a free mass), none.
 ** Eigenvalues: a companion matrix with known roots, the quarter car, eigenvector residuals.
 */
@@ -17,7 +18,6 @@
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <time.h>
 
 #include "bg.h"
 #include "bg_mem.h"
@@ -317,29 +317,58 @@ static void test_reuse(void **state) {
   bg_integrator_free(NULL);
 }
 
-/* The chain's static deflection under the unit force: a check on the long run's answer. */
-static void test_chain_timing(void **state) {
+/* A long run of the chain against its static deflection: the unit force on the first mass is
+** carried by the spring to ground alone (q_1 = 1/k, every other spring and momentum 0).  Every
+** mode decays at b / 2m = 0.15 1/s, so after 200 s the transient (momenta of 0.2 at most) is
+** below 0.2 e^-30 = 2e-14; what is left is the integration error at the default tolerances,
+** whose absolute part (atol 1e-10) rules states near zero: 1e-8 = 100 atol is asked.  (The
+** run's speed is measured in bench/, not here.) */
+static void test_chain_long_run(void **state) {
   bg_ode ode = {CHAIN_N, chain_rhs, chain_jac, NULL, NULL};
   bg_integrator *it = bg_integrator_new(&ode, NULL);
-  double x[CHAIN_N], best = 1e9;
+  double x[CHAIN_N];
   bg_solver_stats st;
   char err[256];
   (void)state;
   assert_non_null(it);
-  for (int rep = 0; rep < 5; rep++) {
-    struct timespec a, b;
-    double ms;
-    memset(x, 0, sizeof x);
-    clock_gettime(CLOCK_MONOTONIC, &a);
-    assert_int_equal(bg_integrator_run(it, 0, x, 20, 0.01, NULL, NULL, &st, err, sizeof err), 0);
-    clock_gettime(CLOCK_MONOTONIC, &b);
-    ms = 1e3 * (double)(b.tv_sec - a.tv_sec) + 1e-6 * (double)(b.tv_nsec - a.tv_nsec);
-    if (ms < best) best = ms;
-  }
-  print_message("      34-state chain, 20 s, dt_out 0.01, default tolerances: %.2f ms "
-                "(%ld steps, %ld rhs, %ld jac)\n", best, st.steps, st.rhs_evals, st.jac_evals);
-  assert_true(best < 1000);
+  memset(x, 0, sizeof x);
+  assert_int_equal(bg_integrator_run(it, 0, x, 200, 0.01, NULL, NULL, &st, err, sizeof err), 0);
+  assert_true(st.steps > 0);
+  for (int i = 0; i < CHAIN_N; i++) assert_close(x[i], i == 1 ? 1.0 / 100.0 : 0.0, 1e-8, "chain at rest");
   bg_integrator_free(&it);
+}
+
+/* Breakpoints: a force that switches on at t = 1.2345 and off at 1.2445 (a 10 ms pulse in a 10 s
+** run, on no output time) on a damped mass, x = (v, position): v' = F(t) - v.  Given to the
+** integrator, the impulse 0.01 is delivered exactly: v(t) = 0.01 e^-(t - 1.2445) (1 - e^-0.01)/0.01
+** after the pulse, to 100 rtol of the impulse (rtol 1e-10: 1e-10 absolute, the global error of a
+** few hundred error-controlled steps); without them, with outputs only every 2 s, the pulse is
+** stepped over. */
+static int pulse_rhs(double t, const double *x, double *f, void *ud) {
+  (void)ud;
+  f[0] = (t >= 1.2345 && t < 1.2445 ? 1.0 : 0.0) - x[0];
+  f[1] = x[0];
+  return 0;
+}
+
+static void test_breaks(void **state) {
+  bg_ode ode = {2, pulse_rhs, NULL, NULL, NULL};
+  const double br[3] = {1.2445, 1.2345, 99};   /* any order; outside the run ignored */
+  bg_solver_opts o = {1e-10, 1e-14, 0, 0, 0, br, 3};
+  bg_solver_stats st;
+  char err[256];
+  double x[2] = {0, 0};
+  (void)state;
+  assert_int_equal(bg_ode_simulate(&ode, &o, 0, x, 10, 2, NULL, NULL, &st, err, sizeof err), 0);
+  double v = 0.01 * exp(-(10 - 1.2445)) * -expm1(-0.01) / 0.01;
+  assert_close(x[0], v, 100 * 1e-10 * 0.01, "v(10) after the pulse");
+  /* the position: int v dt = int F dt - v(10), from v' = F - v */
+  assert_close(x[1], 0.01 - v, 100 * 1e-10 * 0.01, "position(10)");
+  assert_true(st.steps > 10);   /* counts add up over the three segments */
+  memset(x, 0, sizeof x);
+  o.nbreaks = 0;
+  assert_int_equal(bg_ode_simulate(&ode, &o, 0, x, 10, 2, NULL, NULL, NULL, err, sizeof err), 0);
+  assert_true(fabs(x[1]) < 1e-3);   /* stepped over */
 }
 
 /* ---- failures ------------------------------------------------------------------------ */
@@ -761,7 +790,8 @@ int main(void) {
       cmocka_unit_test(test_robertson),
       cmocka_unit_test(test_output_times),
       cmocka_unit_test(test_reuse),
-      cmocka_unit_test(test_chain_timing),
+      cmocka_unit_test(test_chain_long_run),
+      cmocka_unit_test(test_breaks),
       cmocka_unit_test(test_fatal_rhs),
       cmocka_unit_test(test_nan_rhs),
       cmocka_unit_test(test_bad_args),

@@ -340,11 +340,11 @@ static void test_modes_closed_form(void **state) {
 
 /* ---- equations --------------------------------------------------------------------------------- */
 
-/* The line "dp_NAME/dt = ..." of the printed equations (static buffer), or NULL. */
+/* The line "d(p_NAME)/dt = ..." of the printed equations (static buffer), or NULL. */
 static const char *equation(const char *text, const char *state) {
   static char line[16384];
   char head[160];
-  snprintf(head, sizeof head, "d%s/dt = ", state);
+  snprintf(head, sizeof head, "d(%s)/dt = ", state);
   const char *s = strstr(text, head);
   if (!s || (s != text && s[-1] != '\n')) return NULL;
   const char *e = strchr(s, '\n');
