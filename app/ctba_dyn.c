@@ -8,8 +8,8 @@
 ** time (bg_model_set_input_fn).  An input channel is a list of terms summed at each call: ramps
 ** and steps, half-cosine bumps and potholes turned into road vertical velocity at the speed,
 ** and CSV series interpolated linearly; the terms live in a dyn_chan the caller owns for the
-** run.  Integration is split at input breakpoints that fall on the output grid, so a step is
-** met at a segment boundary rather than by step-size rejection.  The samples go into a
+** run.  Each channel hands its terms' breakpoints to the simulator (bg_model_set_input_breaks),
+** which stops and restarts the integration at every one.  The samples go into a
 ** ctba_table (one column per quantity, display units) that the writers turn into CSV, .mat,
 ** JSON and figures.  ISO 7401 metrics come from ctba_response_analyse on a 1 ms grid.
 */
@@ -107,7 +107,7 @@ static int chan_add(dyn_chan *c, const dyn_term *k) {
   return 0;
 }
 
-/* Times where a term's value or slope jumps. */
+/* Times where a term's value or slope jumps (a series: at each of its knots). */
 static int term_breaks(const dyn_term *k, double *b) {
   switch (k->kind) {
   case TERM_RAMP:
@@ -119,9 +119,8 @@ static int term_breaks(const dyn_term *k, double *b) {
     b[1] = k->at + k->dur;
     return 2;
   case TERM_SERIES:
-    b[0] = k->at + (k->ser->n ? k->ser->t[0] : 0);
-    b[1] = k->at + (k->ser->n ? k->ser->t[k->ser->n - 1] : 0);
-    return 2;
+    for (size_t j = 0; j < k->ser->n; j++) b[j] = k->at + k->ser->t[j];
+    return (int)k->ser->n;
   }
   return 0;
 }
@@ -184,8 +183,7 @@ typedef struct {
   double u0, gain;
   double t_end, dt;            /* run length, sample interval */
   int keep_every;              /* rows kept in the table: every k-th sample */
-  long nsample;                /* samples seen (skips segment starts after the first) */
-  int skip_first;
+  long nsample;                /* samples seen */
   ctba_table *tab;
   /* optional fine-grid copies for the analysis */
   double *ft, *fyaw, *fay;
@@ -256,10 +254,6 @@ static int fine_push(dyn_run *r, double t, double yaw, double ay) {
 static int on_sample(double t, const double *x, const double *y, void *ud) {
   dyn_run *r = ud;
   (void)x;
-  if (r->skip_first) {
-    r->skip_first = 0;
-    return 0;
-  }
   long k = r->nsample++;
   double U = y[r->out_idx[H_SPEED]];
   double row[NHIST];
@@ -283,11 +277,6 @@ static int on_sample(double t, const double *x, const double *y, void *ud) {
   }
   if (r->progress) ctba_progress_update(&r->prog, t / r->t_end);
   return 0;
-}
-
-static int cmp_double(const void *a, const void *b) {
-  double x = *(const double *)a, y = *(const double *)b;
-  return x < y ? -1 : x > y;
 }
 
 /* Equilibrium at U0 with zero inputs, then the closures in, then the integration. */
@@ -320,36 +309,26 @@ static int run_sim(dyn_run *r, const bg_sim_opts *so, char *err, size_t errlen) 
   }
   for (int i = 0; i < NIN; i++) bg_model_set_input_fn(m, r->in_idx[i], chan_value, &r->chan[i]);
 
-  /* segment ends: breakpoints on the output grid (others are left to error control) */
-  int nb = 0, cap = 2;
-  for (int i = 0; i < NIN; i++) cap += 2 * r->chan[i].nterms;
-  double *br = bg_malloc((size_t)cap * sizeof *br);
-  if (!br) {
-    rc = set_err(err, errlen, BG_ENOMEM, "out of memory");
-    goto done;
-  }
-  for (int i = 0; i < NIN; i++)
-    for (int k = 0; k < r->chan[i].nterms; k++) {
-      double b[2];
-      int nk = term_breaks(&r->chan[i].terms[k], b);
-      for (int j = 0; j < nk; j++) {
-        double g = floor(b[j] / r->dt + 0.5);
-        if (b[j] > 0 && b[j] < r->t_end && fabs(b[j] - g * r->dt) < 1e-9) br[nb++] = g * r->dt;
-      }
+  /* every term's breakpoints go to the simulator, which stops and restarts at each */
+  for (int i = 0; i < NIN && !rc; i++) {
+    size_t cap = 1;
+    for (int k = 0; k < r->chan[i].nterms; k++)
+      cap += r->chan[i].terms[k].kind == TERM_SERIES ? r->chan[i].terms[k].ser->n : 2;
+    double *br = bg_malloc(cap * sizeof *br);
+    int nb = 0;
+    if (!br) {
+      rc = set_err(err, errlen, BG_ENOMEM, "out of memory");
+      break;
     }
-  br[nb++] = r->t_end;
-  qsort(br, (size_t)nb, sizeof *br, cmp_double);
-  double t = 0;
-  r->skip_first = 0;
-  for (int i = 0; i < nb && !rc; i++) {
-    if (br[i] <= t + 0.5 * r->dt) continue;
-    rc = bg_model_simulate(m, so, t, x, br[i], r->dt, on_sample, r, NULL);
-    if (r->fail) rc = set_err(err, errlen, r->fail, "out of memory");
-    else if (rc) set_err(err, errlen, rc, "simulation from t = %g s: %s", t, bg_model_errmsg(m));
-    t = br[i];
-    r->skip_first = 1;
+    for (int k = 0; k < r->chan[i].nterms; k++) nb += term_breaks(&r->chan[i].terms[k], br + nb);
+    if ((rc = bg_model_set_input_breaks(m, r->in_idx[i], br, nb))) set_err(err, errlen, rc, "%s", bg_model_errmsg(m));
+    bg_free(br);
   }
-  bg_free(br);
+  if (!rc) {
+    rc = bg_model_simulate(m, so, 0, x, r->t_end, r->dt, on_sample, r, NULL);
+    if (r->fail) rc = set_err(err, errlen, r->fail, "out of memory");
+    else if (rc) set_err(err, errlen, rc, "simulation: %s", bg_model_errmsg(m));
+  }
 done:
   for (int i = 0; i < NIN; i++) bg_model_set_input_fn(m, r->in_idx[i], NULL, NULL);
   bg_free(x);

@@ -733,7 +733,8 @@ static int sim_breaks(bg_model *m, double t0, double t_end, int energy, double *
       h = fmin(h, OPAQUE_STEP * (t_end - t0));
       continue;
     }
-    double *nb = u->nbreaks ? bg_realloc(br, ((size_t)nbr + (size_t)u->nbreaks) * sizeof *nb) : br;
+    if (!u->nbreaks) continue;
+    double *nb = bg_realloc(br, ((size_t)nbr + (size_t)u->nbreaks) * sizeof *nb);
     if (!nb) {
       rc = BG_ENOMEM;
       break;

@@ -341,12 +341,13 @@ static void test_input_breaks_api(void **st) {
   assert_int_equal(bg_model_set_input_breaks(m, 0, NULL, 1), BG_EARG);
   assert_int_equal(bg_model_set_input_breaks(m, 0, b, -1), BG_EARG);
   assert_int_equal(bg_model_set_input_breaks(m, 1, b, 1), BG_EARG);
-  assert_int_equal(bg_model_set_input_breaks(m, 0, NULL, 0), BG_OK);
+  double x[1] = {0};
+  assert_int_equal(bg_model_set_input_breaks(m, 0, NULL, 0), BG_OK);   /* smooth everywhere */
+  assert_int_equal(bg_model_simulate(m, NULL, 0, x, 1, 0.1, NULL, NULL, NULL), BG_OK);
   assert_int_equal(bg_model_set_input_breaks(m, 0, b, 1), BG_OK);
   /* breakpoints outside the run, at its ends or repeated are harmless */
   double many[6] = {-1, 0, 0.25, 0.25, 1, 7};
   assert_int_equal(bg_model_set_input_breaks(m, 0, many, 6), BG_OK);
-  double x[1] = {0};
   assert_int_equal(bg_model_simulate(m, NULL, 0, x, 1, 0.1, NULL, NULL, NULL), BG_OK);
   assert_true(x[0] == 0);
   /* back to the model's expression: nothing to give */
