@@ -44,7 +44,8 @@ typedef int (*bg_output_fn)(double t, const double *x, void *ud);
 
 /* Integrate from (t0, x) to t_end with CVODE (BDF, dense direct linear solver, jac if given).
 ** x holds x(t0) on entry and x(t_end) on return.  dt_out <= 0 means outputs at t0 and t_end
-** only.  stats may be NULL. */
+** only.  The run is integrated piecewise between the breakpoints of opts (a stop time at each,
+** a restart after it); stats, which may be NULL, count all the pieces. */
 int bg_ode_simulate(const bg_ode *ode, const bg_solver_opts *opts, double t0, double *x,
                     double t_end, double dt_out, bg_output_fn out, void *out_ud,
                     bg_solver_stats *stats, char *err, size_t errlen);
