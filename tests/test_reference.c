@@ -83,8 +83,8 @@ static bg_sim_opts opts(double rtol, double atol) {
 static void run(bg_model *m, double rtol, double atol, double t_end, double *x) {
   bg_sim_opts o = opts(rtol, atol);
   assert_int_equal(bg_model_initial_state(m, x), BG_OK);
-  /* outputs every t_end/1000, as `bg simulate` does by default: an output grid bounds the step,
-  ** so a short input pulse (case 4's road bump) cannot be stepped over */
+  /* outputs every t_end/1000, as `bg simulate` does by default (the grid does not bound the step:
+  ** the engine finds the inputs' breakpoints and time scales, tests/test_inputs.c) */
   int rc = bg_model_simulate(m, &o, 0.0, x, t_end, t_end / 1000, NULL, NULL, NULL);
   if (rc != BG_OK) fail_msg("simulate: %d: %s", rc, bg_model_errmsg(m));
 }
