@@ -343,6 +343,60 @@ static void scenario_bump(void **state) {
   rmdir(dir);
 }
 
+/* One scenario run: the table of a short bump (0.1 m at 60 km/h: crossed in 6 ms) at
+** t = 1.2345 s, on no output time, sampled every out_ms. */
+static ctba_table *short_bump_run(const char *dir, int out_ms) {
+  char scn[256], text[512], err[1024];
+  snprintf(scn, sizeof scn, "%s/short_bump_%d.scn", dir, out_ms);
+  snprintf(text, sizeof text,
+           "duration 2 s\noutput %d ms\nspeed 60 km/h hold\nroad left bump height=20mm length=0.1m at=1.2345s\n", out_ms);
+  write_file(scn, text);
+  ctba_scenario *s;
+  int rc = ctba_scenario_load(scn, &s, err, sizeof err);
+  if (rc) print_error("%s\n", err);
+  assert_int_equal(rc, 0);
+  ctba_ctx c = make_ctx();
+  ctba_table *t;
+  rc = ctba_scenario_run(&c, s, 0, &t, err, sizeof err);
+  if (rc) print_error("%s\n", err);
+  assert_int_equal(rc, 0);
+  ctba_scenario_free(&s);
+  ctba_ctx_free(&c);
+  remove(scn);
+  return t;
+}
+
+/* The answer does not depend on the output grid: the bump's breakpoints reach the engine, so a
+** run sampled every 100 ms sees the bump a run sampled every 1 ms sees.  The two runs differ
+** only in the size of the first step (CVODE looks at the first output time), an error of the
+** order of the scenario's tolerance, rtol 1e-5, times the front-left tyre load (3.5 kN): 0.035
+** N.  Agreement to 0.5 N is asked at every common sample; the bump's transient is kilonewtons,
+** so a bump stepped over, or sampled by a step, is far outside it. */
+static void scenario_grid_independent(void **state) {
+  (void)state;
+  char dir[] = "/tmp/ctba_grid_XXXXXX";
+  assert_non_null(mkdtemp(dir));
+  ctba_table *coarse = short_bump_run(dir, 100), *fine = short_bump_run(dir, 1);
+  size_t nc = ctba_table_nrows(coarse), nf = ctba_table_nrows(fine);
+  assert_int_equal(nc, 21);
+  assert_int_equal(nf, 2001);
+  int jc = ctba_table_find(coarse, "N_fl"), jf = ctba_table_find(fine, "N_fl");
+  assert_true(jc >= 0 && jf >= 0);
+  const double *tc = ctba_table_column(coarse, 0), *ncl = ctba_table_column(coarse, (size_t)jc);
+  const double *tf = ctba_table_column(fine, 0), *nfl = ctba_table_column(fine, (size_t)jf);
+  double swing = 0;
+  for (size_t i = 0; i < nf; i++) swing = fmax(swing, fabs(nfl[i] - nfl[0]));
+  assert_true(swing > 1000);   /* the bump is there in the fine run */
+  for (size_t i = 0; i < nc; i++) {
+    size_t k = 100 * i;
+    check_close(tf[k], tc[i], 1e-9, "common sample time");
+    check_close(ncl[i], nfl[k], 0.5, "N_fl on the coarse grid");
+  }
+  ctba_table_free(&coarse);
+  ctba_table_free(&fine);
+  rmdir(dir);
+}
+
 /* Each bad line: the message names FILE:LINE:COL and the thing at fault. */
 static void scenario_errors(void **state) {
   (void)state;
@@ -411,7 +465,8 @@ int main(void) {
       cmocka_unit_test(metrics_first_order_step), cmocka_unit_test(metrics_first_order_ramp),
       cmocka_unit_test(metrics_second_order),     cmocka_unit_test(linear_limit),
       cmocka_unit_test(mirror_symmetry),          cmocka_unit_test(default_step_steer),
-      cmocka_unit_test(scenario_bump),            cmocka_unit_test(scenario_errors),
+      cmocka_unit_test(scenario_bump),            cmocka_unit_test(scenario_grid_independent),
+      cmocka_unit_test(scenario_errors),
       cmocka_unit_test(scenario_examples),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
