@@ -76,6 +76,18 @@ LOG=$TMP/sim.json
 check "simulate --json: exit 0" [ $? -eq 0 ]
 check "simulate --json: valid JSON" json_ok "$LOG"
 
+# ---- bg simulate: a pulse between output times --------------------------------------------
+# examples/pulse.bg: q = A w = 0.02 after the pulse, on the default grid and on a 2-row one
+for dt in "" "--dt-out 0.5"; do
+  LOG=$TMP/pulse.json
+  "$BG" simulate "$EX/pulse.bg" --t-end 1 $dt --json > "$LOG" 2> "$TMP/pulse.err"
+  check "simulate pulse.bg ${dt:-(default grid)}: q = A w" python3 - "$LOG" <<'PY'
+import json, sys
+q = json.load(open(sys.argv[1]))["states"]["q_cap"]
+sys.exit(0 if abs(q - 0.02) < 1e-9 else 1)   # rtol 1e-8 of 0.02, and a constant rate is exact
+PY
+done
+
 # ---- bg modes ----------------------------------------------------------------------------
 LOG=$TMP/modes.json
 "$BG" modes "$EX/quarter_car.bg" --json > "$LOG" 2> "$TMP/modes.err"
