@@ -759,6 +759,7 @@ static int sim_breaks(bg_model *m, double t0, double t_end, int energy, double *
 
 /* A model with no states: its outputs, functions of the inputs and t, at the output times. */
 static int sim_outputs_only(bg_model *m, double t0, double t_end, double dt_out, bg_sim_fn fn, void *ud) {
+  if (!fn) return 0;
   double *y = bg_malloc(((size_t)m->noutputs + 1) * sizeof *y), x0 = 0, tol = dt_out > 0 ? 1e-6 * dt_out : 0;
   if (!y) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
   for (long k = 0;; k++) {
@@ -771,7 +772,7 @@ static int sim_outputs_only(bg_model *m, double t0, double t_end, double dt_out,
     }
     inputs_at(m, t);
     bg_tape_eval(m->t_out, t, &x0, m->pval, m->uval, m->work, y);
-    if ((fn && fn(t, &x0, y, ud)) || last) break;
+    if (fn(t, &x0, y, ud) || last) break;
   }
   bg_free(y);
   return 0;

@@ -523,9 +523,8 @@ static int segment_start(bg_integrator *it, double t, double t_stop, int first) 
 ** per-interval allowance. */
 static int advance(bg_integrator *it, double tprev, double tout, double *tret) {
   if (it->opts.h_max > 0) {
-    double need = (tout - tprev) / it->opts.h_max;
-    long ms = it->opts.max_steps + (need < 1e12 ? (long)need + 1 : 1000000000000L);
-    CVodeSetMaxNumSteps(it->cv, ms);
+    double need = (double)it->opts.max_steps + (tout - tprev) / it->opts.h_max + 1;
+    CVodeSetMaxNumSteps(it->cv, (long)fmin(need, 1e15));
   }
   it->have_rhs_fail = 0;
   return CVode(it->cv, tout, it->y, tret, CV_NORMAL);
