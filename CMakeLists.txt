@@ -37,11 +37,10 @@ find_library(LAPACK_LIB lapack REQUIRED)
 # ---- the bond-graph engine (library + bg command) -------------------------------------
 file(GLOB BG_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/*.c)
 list(FILTER BG_SOURCES EXCLUDE REGEX ".*/bg_main\\.c$")
-find_package(Threads REQUIRED)   # the allocator's registry of large blocks takes a lock
 add_library(bgengine STATIC ${BG_SOURCES})
 target_include_directories(bgengine PUBLIC ${CMAKE_SOURCE_DIR}/include PRIVATE ${CMAKE_SOURCE_DIR}/src)
 target_link_libraries(bgengine PUBLIC PkgConfig::UDUNITS PkgConfig::LAPACKE ${LAPACK_LIB}
-  ${SUN_CVODE} ${SUN_KINSOL} ${SUN_LSDENSE} ${SUN_MATDENSE} ${SUN_NVEC} Threads::Threads m)
+  ${SUN_CVODE} ${SUN_KINSOL} ${SUN_LSDENSE} ${SUN_MATDENSE} ${SUN_NVEC} m)
 
 add_executable(bg ${CMAKE_SOURCE_DIR}/src/bg_main.c)
 target_include_directories(bg PRIVATE ${CMAKE_SOURCE_DIR}/src)

@@ -28,12 +28,10 @@ test: build
 valgrind: build
 	@sh scripts/valgrind-tests.sh $(BUILD)
 
-# Tape evaluators: the plain run translates tapes to native code at their 200th evaluation, the
-# valgrind run at once (BG_TAPE_NATIVE=1), the sanitizer run never (BG_TAPE_NATIVE=0).
 asan: deps
 	@cmake -S . -B $(BUILD)-asan -DCMAKE_BUILD_TYPE=Debug -DCTBA_SANITIZE=ON >/dev/null
 	@cmake --build $(BUILD)-asan -j $(JOBS)
-	@cd $(BUILD)-asan && BG_TAPE_NATIVE=0 ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp ctest --output-on-failure -j $(JOBS) -LE slow
+	@cd $(BUILD)-asan && ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp ctest --output-on-failure -j $(JOBS) -LE slow
 
 fuzz: deps
 	@CC=clang cmake -S . -B $(BUILD)-fuzz -DCMAKE_BUILD_TYPE=Debug -DCTBA_FUZZ=ON >/dev/null

@@ -5,9 +5,8 @@
 ** deflection q_i; coupling i joins mass i-1 and mass i, mass 0 being ground; a force F on the
 ** last mass), linear and with a nonlinear variant (cubic spring, tanh friction), compiles it to
 ** a tape, emits C for the same roots, builds that with `cc -O2 -shared -fPIC`, loads it with
-** dlopen(), and times them over many evaluations: the tape's portable interpreter, the tape as
-** bg_tape_eval runs it (native code where the tape has it), and the C.  Prints ns per evaluation
-** and the ratio tape / C.
+** dlopen(), and times them over many evaluations: the tape (bg_tape_eval) and the C.  Prints ns
+** per evaluation and the ratio tape / C.
 **
 **   v_i      = p_i / m_i                           (v_0 = 0)
 **   f_i      = k_i q_i [+ k3 q_i^3] + b_i (v_i - v_{i-1}) [+ c tanh(v_i / v_s)]
@@ -121,17 +120,9 @@ static void run_case(const char *name, int n, int nonlinear, long iters, const c
   void *h = NULL;
   rhs_fn fn = build_c(d, roots, nx, dir, name, &h);
 
-  double best_tape = 1e300, best_c = 1e300, best_port = 1e300;
+  double best_tape = 1e300, best_c = 1e300;
   for (int rep = 0; rep < 5; rep++) {
-    double t0 = now_ns();
-    for (long it = 0; it < iters; it++) {
-      x[0] += 1e-12;
-      bg_tape_eval_portable(t, 0.0, x, p, NULL, w, out1);
-      sink = out1[nx - 1];
-    }
-    double t1 = now_ns();
-    if ((t1 - t0) / (double)iters < best_port) best_port = (t1 - t0) / (double)iters;
-    t0 = now_ns();
+    double t0 = now_ns(), t1;
     for (long it = 0; it < iters; it++) {
       x[0] += 1e-12;
       bg_tape_eval(t, 0.0, x, p, NULL, w, out1);
@@ -160,8 +151,8 @@ static void run_case(const char *name, int n, int nonlinear, long iters, const c
       if (e > maxdiff) maxdiff = e;
     }
   }
-  printf("%-14s %6d %7d %6d %6zu %10.1f %10.1f ", name, nx, bg_dag_size(d), bg_tape_ninstr(t),
-         bg_tape_work_size(t), best_port, best_tape);
+  printf("%-14s %6d %7d %6d %6zu %10.1f ", name, nx, bg_dag_size(d), bg_tape_ninstr(t),
+         bg_tape_work_size(t), best_tape);
   if (fn)
     printf("%10.1f %7.2f %9.1e\n", best_c, best_tape / best_c, maxdiff);
   else
@@ -186,8 +177,8 @@ int main(int argc, char **argv) {
     perror("mkdtemp");
     return 1;
   }
-  printf("%-14s %6s %7s %6s %6s %10s %10s %10s %7s %9s\n", "case", "states", "nodes", "instr", "work",
-         "interp ns", "tape ns", "C -O2 ns", "ratio", "max|diff|");
+  printf("%-14s %6s %7s %6s %6s %10s %10s %7s %9s\n", "case", "states", "nodes", "instr", "work",
+         "tape ns", "C -O2 ns", "ratio", "max|diff|");
   run_case("chain17", 17, 0, iters, dir);
   run_case("chain17_nl", 17, 1, iters, dir);
   run_case("chain500", 500, 0, iters / 20 > 0 ? iters / 20 : 1, dir);

@@ -1,14 +1,13 @@
 #!/bin/sh
 # Run the engine's test programs under valgrind (memcheck): any invalid access, use of an
-# uninitialised value or definite leak fails the run.  Every tape is translated to native code
-# as soon as it is compiled (BG_TAPE_NATIVE=1), so the native code runs the whole of these tests.
+# uninitialised value or definite leak fails the run.
 # Usage: sh scripts/valgrind-tests.sh BUILD
 set -e
 BUILD=${1:-build}
 command -v valgrind >/dev/null 2>&1 || { echo "valgrind: not installed, skipped"; exit 0; }
 fail=0
 for t in test_reference test_diagnostics test_equilibrium test_params test_solve test_expr; do
-  if BG_TAPE_NATIVE=1 valgrind -q --error-exitcode=3 --leak-check=full --errors-for-leak-kinds=definite \
+  if valgrind -q --error-exitcode=3 --leak-check=full --errors-for-leak-kinds=definite \
        "$BUILD/$t" > "$BUILD/valgrind_$t.log" 2>&1; then
     echo "valgrind: $t clean"
   else

@@ -42,7 +42,7 @@ struct bg_dag {
   bg_slot *table;        /* hash slots: node id or -1, and the node's hash */
   int tcap;              /* power of two */
   int failed;
-  /* scratch for traversals, sized to scap nodes: one sparse block of zero pages */
+  /* scratch for traversals, sized to scap nodes: one zeroed block */
   void *scratch;
   size_t scratch_bytes;
   double *vmemo;
@@ -150,7 +150,7 @@ void bg_dag_free(bg_dag *d) {
   bg_free(d->nodes);
   bg_free(d->mask);
   bg_free(d->table);
-  bg_sparse_free(d->scratch, d->scratch_bytes);
+  bg_free(d->scratch);
   bg_free(d);
 }
 
@@ -216,7 +216,7 @@ static int fail(bg_dag *d) {
 
 static int grow_table(bg_dag *d) {
   int ncap = d->tcap * 2;
-  bg_slot *nt = bg_resize(NULL, 0, (size_t)ncap * sizeof *nt);
+  bg_slot *nt = bg_malloc((size_t)ncap * sizeof *nt);
   if (!nt) return -1;
   for (int i = 0; i < ncap; i++) nt[i].id = -1;
   uint32_t m = (uint32_t)ncap - 1;
@@ -235,10 +235,10 @@ static int grow_table(bg_dag *d) {
 static int grow_nodes(bg_dag *d) {
   if (d->cap >= MAX_NODES) return -1;
   int ncap = d->cap * 2;
-  bg_node *nn = bg_resize(d->nodes, (size_t)d->cap * sizeof *nn, (size_t)ncap * sizeof *nn);
+  bg_node *nn = bg_realloc(d->nodes, (size_t)ncap * sizeof *nn);
   if (!nn) return -1;
   d->nodes = nn;
-  unsigned char *nm = bg_resize(d->mask, (size_t)d->cap, (size_t)ncap);
+  unsigned char *nm = bg_realloc(d->mask, (size_t)ncap);
   if (!nm) return -1;
   d->mask = nm;
   d->cap = ncap;
@@ -485,14 +485,15 @@ bg_ex bg_dag_op(bg_dag *d, bg_op op, bg_ex a, bg_ex b, bg_ex c) {
 /* ---- traversal scratch ----------------------------------------------------------------- */
 
 /* Make the scratch arrays cover every current node and start a new generation.  Their contents
-** do not outlive a traversal, so growing them is a fresh block of zero pages, not a copy: a
-** traversal touches only the pages of the nodes it visits. */
+** do not outlive a traversal, so growing them is a fresh zeroed block, not a copy: a
+** traversal touches only the pages of the nodes it visits (the C library maps a large calloc
+** as zero pages). */
 static int scratch_begin(bg_dag *d) {
   if (d->scap < d->n) {
     size_t ncap = (size_t)d->n + (size_t)d->n / 2;
     size_t bytes = ncap * (sizeof *d->vmemo + sizeof *d->stamp + sizeof *d->memo + sizeof *d->stack);
-    bg_sparse_free(d->scratch, d->scratch_bytes);
-    d->scratch = bg_sparse_alloc(bytes);
+    bg_free(d->scratch);
+    d->scratch = bg_calloc(1, bytes);
     d->scratch_bytes = d->scratch ? bytes : 0;
     d->scap = 0;
     d->gen = 0;

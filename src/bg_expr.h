@@ -134,8 +134,7 @@ typedef const char *(*bg_node_cut)(void *cut_ud, bg_ex e);
 int bg_dag_print_cut(const bg_dag *d, bg_ex e, FILE *out, bg_print_style style,
                      bg_leaf_namer namer, void *ud, bg_node_cut cut, void *cut_ud);
 
-/* ---- the tape: the DAG flattened into instructions, evaluated without allocating ------------
-** (but for the one translation to native code at a tape's 200th evaluation, below) */
+/* ---- the tape: the DAG flattened into instructions, evaluated without allocating ------------ */
 
 typedef struct bg_tape bg_tape;
 
@@ -149,19 +148,11 @@ int bg_tape_ninstr(const bg_tape *t);
 size_t bg_tape_work_size(const bg_tape *t);   /* doubles of scratch bg_tape_eval needs */
 
 /* Evaluate: returns 0.  work must hold bg_tape_work_size() doubles; out must not overlap x, p,
-** u or work (later steps read earlier roots back from out). */
+** u or work (later steps read earlier roots back from out).  A tape, like a model, is evaluated
+** by one thread at a time. */
 int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
                  double *work, double *out);
 
-/* The same with the portable interpreter, whether or not the tape has native code.  Native
-** code (x86-64 Linux) is made at a tape's 200th evaluation, at compile time with
-** BG_TAPE_NATIVE=1 in the environment, never with BG_TAPE_NATIVE=0, or now by
-** bg_tape_translate (returns whether the tape has native code).  A tape, like a model, is
-** evaluated by one thread at a time. */
-int bg_tape_eval_portable(const bg_tape *t, double time, const double *x, const double *p,
-                          const double *u, double *work, double *out);
-int bg_tape_is_native(const bg_tape *t);
-int bg_tape_translate(bg_tape *t);
 int bg_tape_reads_time(const bg_tape *t);   /* whether any value depends on t */
 
 /* Human-readable listing of the tape (one instruction a line: "r12 = r3 * r7"). */

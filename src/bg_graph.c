@@ -32,7 +32,7 @@ int bg_grow(void **arr, int *cap, int need, size_t elem) {
   if (need <= *cap) return 0;
   int nc = *cap ? *cap * 2 : 8;
   while (nc < need) nc *= 2;
-  void *p = bg_resize(*arr, (size_t)*cap * elem, (size_t)nc * elem);
+  void *p = bg_realloc(*arr, (size_t)nc * elem);
   if (!p) return BG_ENOMEM;
   *arr = p;
   *cap = nc;

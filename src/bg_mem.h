@@ -4,9 +4,7 @@
 ** Every allocation in the engine (and in the ctba application) goes through these calls, so a
 ** test can make the N-th allocation fail and check that every public entry point reports
 ** BG_ENOMEM cleanly (the out-of-memory loop that SQLite and Lua run).  bg_free accepts NULL.
-** Objects allocated and freed together in large numbers go to an arena (below).  Blocks of
-** 128 KiB and more are mappings of their own, placed for transparent huge pages where the
-** system has them and kept for reuse when freed (bg_mem.c).
+** Objects allocated and freed together in large numbers go to an arena (below).
 */
 #ifndef BG_MEM_H
 #define BG_MEM_H
@@ -17,17 +15,8 @@ void *bg_malloc(size_t n);
 void *bg_calloc(size_t count, size_t size);
 void *bg_realloc(void *p, size_t n);
 void bg_free(void *p);
-/* As bg_realloc, for a caller that knows the block's current size old_n: a block that grows to
-** 128 KiB or more moves to a large block instead of staying where it was. */
-void *bg_resize(void *p, size_t old_n, size_t n);
 char *bg_strdup(const char *s);
 char *bg_strndup(const char *s, size_t n);
-
-/* Zeroed memory for arrays used sparsely: a page costs nothing until it is touched (an
-** anonymous mapping where the system has one, else calloc).  Counted by the failure hook;
-** release with bg_sparse_free and the same size (accepts NULL). */
-void *bg_sparse_alloc(size_t n);
-void bg_sparse_free(void *p, size_t n);
 
 /* Arena: a bump allocator for many small objects that die together (the parser's statements
 ** and expression trees).  Blocks come from bg_malloc, so the failure hook reaches them; an

@@ -7,7 +7,7 @@
 ** the tape of the two power sums and the stored energy and the tapes of the sparse Jacobians
 ** d(xdot)/dx, d(xdot)/du, dy/dx, dy/du.  Parameters and inputs are leaves read from pval[] and
 ** uval[], so changing them never recompiles.  Evaluation allocates nothing, but for building
-** a tape on first use and a tape's one translation to native code (bg_tape.c).
+** a tape on first use.
 */
 #include "bg_int.h"
 #include "bg_solve.h"
@@ -227,8 +227,7 @@ static void update_derived(bg_model *m) {
 static int hoist_roots(bg_model *m, const bg_ex *in, int n, bg_ex *out) {
   int size = bg_dag_size(m->dag);
   if (size > m->nhoist_memo) {
-    bg_ex *memo = bg_resize(m->hoist_memo, m->hoist_memo ? ((size_t)m->nhoist_memo + 1) * sizeof *memo : 0,
-                            ((size_t)size + 1) * sizeof *memo);
+    bg_ex *memo = bg_realloc(m->hoist_memo, ((size_t)size + 1) * sizeof *memo);
     if (!memo) return BG_ENOMEM;
     for (int i = m->nhoist_memo; i < size; i++) memo[i] = BG_EX_NONE;
     m->hoist_memo = memo;
@@ -237,8 +236,7 @@ static int hoist_roots(bg_model *m, const bg_ex *in, int n, bg_ex *out) {
   int nd0 = m->nderived;
   for (int i = 0; i < n; i++) out[i] = hoist(m, in[i]);
   double *pv = bg_dag_failed(m->dag) ? NULL
-               : bg_resize(m->pval, ((size_t)m->nparams + (size_t)nd0 + 1) * sizeof *pv,
-                           ((size_t)m->nparams + (size_t)m->nderived + 1) * sizeof *pv);
+               : bg_realloc(m->pval, ((size_t)m->nparams + (size_t)m->nderived + 1) * sizeof *pv);
   if (!pv) {   /* pval keeps its size: forget the derived parameters it has no room for */
     m->nderived = nd0;
     for (int i = 0; i < m->nhoist_memo; i++) m->hoist_memo[i] = BG_EX_NONE;
@@ -264,7 +262,7 @@ static bg_tape *tape_of(bg_model *m, const bg_ex *roots, int n) {
   bg_tape *t = bg_tape_compile(m->dag, h, n);
   bg_free(h);
   if (t && bg_tape_work_size(t) > m->nwork) {
-    double *w = bg_resize(m->work, m->nwork * sizeof(double), bg_tape_work_size(t) * sizeof(double));
+    double *w = bg_realloc(m->work, bg_tape_work_size(t) * sizeof(double));
     if (!w) {
       bg_tape_free(t);
       return NULL;
@@ -538,7 +536,7 @@ static int build_jac(bg_model *m, const bg_ex *roots, int nr, bg_op op, int nv, 
   bg_free(ent);
   size_t need = (size_t)*pn + 1;
   if (*tp && (!m->jbuf || need > (size_t)m->njbuf)) {
-    double *b = bg_resize(m->jbuf, m->jbuf ? (size_t)m->njbuf * sizeof(double) : 0, need * sizeof(double));
+    double *b = bg_realloc(m->jbuf, need * sizeof(double));
     if (b) {
       m->jbuf = b;
       m->njbuf = (int)need;

@@ -301,7 +301,7 @@ static int vec_reserve(stmt_vec *sv, int need) {
   int nc = sv->cap ? sv->cap * 2 : 8;
   while (nc < need) nc *= 2;
   list_hdr *h = sv->v ? (list_hdr *)sv->v - 1 : NULL;
-  list_hdr *nh = bg_resize(h, h ? sizeof *nh + (size_t)sv->cap * sizeof *sv->v : 0, sizeof *nh + (size_t)nc * sizeof *sv->v);
+  list_hdr *nh = bg_realloc(h, sizeof *nh + (size_t)nc * sizeof *sv->v);
   if (!nh) return -1;
   nh->arena = NULL;
   sv->v = (bg_stmt *)(nh + 1);

@@ -4,10 +4,9 @@
 **
 ** This is the only file that sees SUNDIALS and LAPACK.  A bg_integrator owns one SUNContext,
 ** one CVODE memory block, a serial state vector, two scratch vectors (local errors and error
-** weights, read only when a run fails) and a dense matrix with its LU solver; all are made once
-** and a run only calls CVodeReInit, so many short runs cost no allocation.  The linear solver
-** is a small SUNDIALS direct solver of our own (LU in place, reciprocal pivots): its solve is
-** the hot loop of a step, and SUNLinSol_Dense's is twice as slow.  CVODE's Jacobian storage
+** weights, read only when a run fails) and a dense matrix with SUNDIALS' dense LU solver
+** (SUNLinSol_Dense); all are made once and a run only calls CVodeReInit, so many short runs
+** cost no allocation.  CVODE's Jacobian storage
 ** is the same dense column-major layout as bg_ode's J[i + j*n], so the user's Jacobian is
 ** written straight into it.  CVODE's and KINSOL's error handlers copy the message
 ** into the object instead of printing it; failures become one line in the caller's buffer
@@ -33,7 +32,6 @@
 #include <kinsol/kinsol.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
-#include <sundials/sundials_dense.h>
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
@@ -158,122 +156,6 @@ static int ode_check(const bg_ode *ode, char *err, size_t errlen) {
   return 0;
 }
 
-/* ---- dense LU for CVODE --------------------------------------------------------------- */
-
-/* A SUNDIALS direct linear solver: SUNDIALS' own LU factorisation in place in the dense
-** matrix, then a solve that multiplies by stored reciprocal pivots.  The solve runs once per
-** Newton iteration, so it is most of the linear algebra of a step; this one is about twice as
-** fast as SUNLinSol_Dense's for the 30-40 states of a vehicle model. */
-typedef struct {
-  sunindextype n;
-  sunindextype *piv;
-  double *rdiag;     /* 1 / U[k][k] */
-  sunindextype last_flag;
-} lu_content;
-
-static SUNLinearSolver_Type lu_gettype(SUNLinearSolver S) {
-  (void)S;
-  return SUNLINEARSOLVER_DIRECT;
-}
-
-static SUNLinearSolver_ID lu_getid(SUNLinearSolver S) {
-  (void)S;
-  return SUNLINEARSOLVER_CUSTOM;
-}
-
-static int lu_initialize(SUNLinearSolver S) {
-  ((lu_content *)S->content)->last_flag = SUNLS_SUCCESS;
-  return SUNLS_SUCCESS;
-}
-
-static int lu_setup(SUNLinearSolver S, SUNMatrix A) {
-  lu_content *c = S->content;
-  double **cols = SUNDenseMatrix_Cols(A);
-  sunindextype k = SUNDlsMat_denseGETRF(cols, c->n, c->n, c->piv);
-  if (k > 0) {
-    c->last_flag = k;
-    return SUNLS_LUFACT_FAIL;  /* singular: recoverable, CVODE retries with a smaller step */
-  }
-  for (sunindextype j = 0; j < c->n; j++) c->rdiag[j] = 1.0 / cols[j][j];
-  c->last_flag = SUNLS_SUCCESS;
-  return SUNLS_SUCCESS;
-}
-
-static int lu_solve(SUNLinearSolver S, SUNMatrix A, N_Vector x, N_Vector b, realtype tol) {
-  lu_content *c = S->content;
-  double *const *cols = SUNDenseMatrix_Cols(A);
-  double *restrict v = NV_DATA_S(x);
-  const sunindextype *p = c->piv;
-  int n = (int)c->n;
-  (void)tol;
-  if (x != b) memcpy(v, NV_DATA_S(b), (size_t)n * sizeof *v);
-  for (int k = 0; k < n; k++) {
-    int pk = (int)p[k];
-    if (pk != k) {
-      double t = v[k];
-      v[k] = v[pk];
-      v[pk] = t;
-    }
-  }
-  for (int k = 0; k < n - 1; k++) {  /* L y = P b, unit lower triangle */
-    const double *restrict col = cols[k];
-    double vk = v[k];
-    for (int i = k + 1; i < n; i++) v[i] -= col[i] * vk;
-  }
-  for (int k = n - 1; k >= 0; k--) {  /* U x = y */
-    const double *restrict col = cols[k];
-    double vk = v[k] * c->rdiag[k];
-    v[k] = vk;
-    for (int i = 0; i < k; i++) v[i] -= col[i] * vk;
-  }
-  c->last_flag = SUNLS_SUCCESS;
-  return SUNLS_SUCCESS;
-}
-
-static sunindextype lu_lastflag(SUNLinearSolver S) {
-  return ((lu_content *)S->content)->last_flag;
-}
-
-static int lu_free(SUNLinearSolver S) {
-  if (!S) return SUNLS_SUCCESS;
-  if (S->content) {
-    lu_content *c = S->content;
-    bg_free(c->piv);
-    bg_free(c->rdiag);
-    bg_free(c);
-    S->content = NULL;
-  }
-  SUNLinSolFreeEmpty(S);
-  return SUNLS_SUCCESS;
-}
-
-static SUNLinearSolver lu_new(int n, SUNContext ctx) {
-  SUNLinearSolver S = SUNLinSolNewEmpty(ctx);
-  lu_content *c;
-  if (!S) return NULL;
-  S->ops->gettype = lu_gettype;
-  S->ops->getid = lu_getid;
-  S->ops->initialize = lu_initialize;
-  S->ops->setup = lu_setup;
-  S->ops->solve = lu_solve;
-  S->ops->lastflag = lu_lastflag;
-  S->ops->free = lu_free;
-  c = bg_calloc(1, sizeof *c);
-  S->content = c;
-  if (!c) {
-    lu_free(S);
-    return NULL;
-  }
-  c->n = n;
-  c->piv = bg_malloc((size_t)n * sizeof *c->piv);
-  c->rdiag = bg_malloc((size_t)n * sizeof *c->rdiag);
-  if (!c->piv || !c->rdiag) {
-    lu_free(S);
-    return NULL;
-  }
-  return S;
-}
-
 /* ---- the integrator ------------------------------------------------------------------ */
 
 struct bg_integrator {
@@ -370,7 +252,7 @@ static int integrator_create(const bg_ode *ode, const bg_solver_opts *opts, bg_i
   it->cv = CVodeCreate(CV_BDF, it->ctx);
   it->A = SUNDenseMatrix(ode->n, ode->n, it->ctx);
   if (!it->y || !it->ele || !it->ewt || !it->cv || !it->A) goto nomem;
-  it->ls = lu_new(ode->n, it->ctx);
+  it->ls = SUNLinSol_Dense(it->y, it->A, it->ctx);
   if (!it->ls) goto nomem;
   N_VConst(0.0, it->y);
   ok = CVodeSetErrHandlerFn(it->cv, cv_errh, it) == CV_SUCCESS &&

@@ -1,14 +1,12 @@
 /*
 ** bg_tape.c -- the DAG's back ends: the tape (compiled once, evaluated many times without
-** allocation, but for its one translation to native code) and straight-line C (see bg_expr.h).
+** allocation) and straight-line C (see bg_expr.h).
 **
 ** A tape is a list of batches over one register file: parameters, states, inputs, time,
 ** constants, the roots, then work registers.  A batch is one opcode applied to n independent
-** entries, each naming its destination and up to four operands by register number.  It has two
-** evaluators.  The portable one copies the leaves into the register file, runs one switch per
-** batch and a tight loop over its entries (two at a time), and copies the roots out.  On
-** x86-64 Linux a tape evaluated often is also translated into machine code ("native code"), which
-** reads the leaves in place and writes the roots straight into out[]; the two give the same bits.
+** entries, each naming its destination and up to four operands by register number.  The
+** evaluator copies the leaves into the register file, runs one switch per batch and a tight loop
+** over its entries (two at a time), and copies the roots out.
 **
 ** Compiling: the reachable non-leaf nodes become entries; a product used once by a sum or
 ** difference is fused into it (MULADD, and MUL2ADD when both sides are such products), x^2
@@ -23,10 +21,9 @@
 **
 ** The opcodes are one table (TAPE_OPS): name, the DAG op it implements (-1 for fused forms),
 ** a synopsis in which A, B, C, E are the operands and D the destination, and the C expression
-** the evaluators run.  The dispatch switch, the native code's helper functions, the op names
-** and bg_tape_explain's listing all come from that table.
+** the evaluator runs.  The dispatch switch, the op names and bg_tape_explain's listing all come
+** from that table.
 */
-#define _DEFAULT_SOURCE   /* MAP_ANONYMOUS */
 #include "bg_expr.h"
 #include "bg_mem.h"
 
@@ -34,10 +31,6 @@
 #include <stdint.h>
 #include <stdlib.h>
 #include <string.h>
-#if defined(__x86_64__) && defined(__linux__) && !defined(BG_NO_NATIVE)
-#include <sys/mman.h>
-#include <unistd.h>
-#endif
 
 static inline double t_sign(double a) { return a > 0 ? 1.0 : a < 0 ? -1.0 : a; }
 
@@ -127,28 +120,12 @@ struct bg_tape {
   int32_t *fixroot, *fixreg;  /* out[fixroot[i]] = R[fixreg[i]]: roots no entry writes */
   uint8_t *fixsrc;          /* the same register as an array (FIX_P ...) and an index in it */
   int32_t *fixidx;
-  double *zeros;            /* read in place of a NULL x, p or u by native code */
-  void *code;               /* native code, or NULL: see below */
-  long evals;               /* interpreted evaluations, counted until the translation */
-  int tried;                /* translation attempted */
+  double *zeros;            /* read in place of a NULL x, p or u by the fixed roots */
   int reads_time;
-  size_t code_size, code_len; /* mapping, bytes of code */
 };
 
 static int load_kind(bg_op op) {
   return op == BG_OP_STATE ? 0 : op == BG_OP_PARAM ? 1 : op == BG_OP_INPUT ? 2 : -1;
-}
-
-static void native_free(bg_tape *t);
-static void native_compile(bg_tape *t);
-
-/* BG_TAPE_NATIVE: 0 never translate, 1 translate every tape when it is compiled, unset or
-** anything else: translate a tape at its NATIVE_AFTER-th evaluation (compiling stays cheap, and
-** tapes evaluated only a few times never pay for the translation). */
-#define NATIVE_AFTER 200
-static int native_mode(void) {
-  const char *env = getenv("BG_TAPE_NATIVE");
-  return env && strcmp(env, "0") == 0 ? 0 : env && strcmp(env, "1") == 0 ? 1 : 2;
 }
 
 void bg_tape_free(bg_tape *t) {
@@ -161,7 +138,6 @@ void bg_tape_free(bg_tape *t) {
   bg_free(t->fixsrc);
   bg_free(t->fixidx);
   bg_free(t->zeros);
-  native_free(t);
   bg_free(t);
 }
 
@@ -483,7 +459,6 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   bg_free(last);
   bg_free(rd);
   bg_free(rdstart);
-  if (native_mode() == 1) native_compile(t);
   return t;
 fail:
   bg_free(fl);
@@ -500,332 +475,7 @@ fail:
   return NULL;
 }
 
-/* ---- native code ----------------------------------------------------------------------- */
-
-/* On x86-64 with mmap, the batches are also translated, entry by entry and in the same order,
-** into straight-line SSE2 code: each operand is one memory operand [base + 8 * index], the base
-** register chosen by the operand's region (work, x, p, u, constants, out), so nothing is copied
-** in or out; each entry is loads, the same arithmetic the interpreter does in the same order
-** (results are bit-identical), and one store.  A value read again within REUSE_WINDOW entries
-** is kept in one of xmm2..xmm15 (below), so it is loaded once.  Ops other than the
-** sum-and-product family call the interpreter's own expression through a small C function.  The code is written to an
-** anonymous mapping that is then made read+execute; if any step fails the tape keeps only the
-** interpreter.  A tape is translated at its NATIVE_AFTER-th evaluation (see native_mode()), so
-** compiling a model stays as cheap as before and only the tapes a solver runs many times are
-** translated; the first ones run in the interpreter. */
-#if defined(__x86_64__) && defined(__linux__) && !defined(BG_NO_NATIVE)
-#define BG_HAVE_NATIVE 1
-
-/* one C function per op, for the ones the translator does not inline */
-#define X(name, dop, syn, expr)                                             \
-  static double tape_fn_##name(double ta, double tb, double tc, double te) { \
-    (void)ta; (void)tb; (void)tc; (void)te;                                 \
-    return (expr);                                                          \
-  }
-#define TA ta
-#define TB tb
-#define TC tc
-#define TE te
-TAPE_OPS(X)
-#undef TA
-#undef TB
-#undef TC
-#undef TE
-#undef X
-
-typedef double (*tape_fn)(double, double, double, double);
-static const tape_fn tape_fns[] = {
-#define X(name, dop, syn, expr) tape_fn_##name,
-  TAPE_OPS(X)
-#undef X
-};
-
-/* operands named by the synopsis: A, B, C, E in order */
-static int op_arity(int op) { /* SQR's synopsis names A twice: count names, not mentions */
-  const char *s = tape_syn[op];
-  return (strchr(s, 'A') != NULL) + (strchr(s, 'B') != NULL) + (strchr(s, 'C') != NULL) +
-         (strchr(s, 'E') != NULL);
-}
-
-enum { RBX = 3, RBP = 5, R12 = 12, R13 = 13, R14 = 14, R15 = 15 };
-
-/* xmm2..xmm15 cache recently used registers of the file (memory stays the reference: every
-** result is stored), so an operand read again soon after is not loaded again.  Calls clobber
-** every xmm register and empty the cache. */
-#define CACHE_LO 2
-#define REUSE_WINDOW 32     /* entries ahead within which a second read makes caching pay */
-
-typedef struct {
-  unsigned char *p, *end;
-  const bg_tape *t;
-  int64_t held[16];         /* register each xmm holds, -1 none */
-  uint32_t age[16];
-  uint32_t clock;
-} codebuf;
-
-static void put(codebuf *c, const unsigned char *b, size_t n) {
-  if (c->p + n > c->end) {
-    c->p = c->end + 1; /* overflow: noticed by the caller */
-    return;
-  }
-  memcpy(c->p, b, n);
-  c->p += n;
-}
-
-/* base register and index of register r of the file */
-static void where(const bg_tape *t, uint32_t r, int *base, int64_t *index) {
-  int64_t i = (int64_t)r;
-  if (i < t->r_x) *base = R14, *index = i;
-  else if (i < t->r_u) *base = R13, *index = i - t->r_x;
-  else if (i < t->r_t) *base = RBP, *index = i - t->r_u;
-  else if (i == t->r_t) *base = RBX, *index = i;
-  else if (i < t->r_o) *base = R12, *index = i - t->r_k;
-  else if (i < t->r_w) *base = R15, *index = i - t->r_o;
-  else *base = RBX, *index = i;
-}
-
-/* F2 [REX] 0F opc ModRM(10, xmm, base) [SIB] disp32: a scalar-double op on memory */
-static void sd_mem(codebuf *c, unsigned char opc, int xmm, uint32_t r) {
-  int base;
-  int64_t index;
-  where(c->t, r, &base, &index);
-  unsigned char b[11];
-  size_t n = 0;
-  b[n++] = 0xF2;
-  if (xmm >= 8 || base >= 8) b[n++] = (unsigned char)(0x40 | (xmm >= 8) << 2 | (base >= 8));
-  b[n++] = 0x0F;
-  b[n++] = opc;
-  b[n++] = (unsigned char)(0x80 | (xmm & 7) << 3 | (base & 7));
-  if ((base & 7) == 4) b[n++] = 0x24;
-  uint32_t d32 = (uint32_t)(int32_t)(8 * index);
-  for (int k = 0; k < 4; k++) b[n++] = (unsigned char)(d32 >> (8 * k));
-  put(c, b, n);
-}
-
-/* pfx [REX] 0F opc ModRM(11, dst, src) */
-static void xmm_reg(codebuf *c, unsigned char pfx, unsigned char opc, int dst, int src) {
-  unsigned char b[5];
-  size_t n = 0;
-  b[n++] = pfx;
-  if (dst >= 8 || src >= 8) b[n++] = (unsigned char)(0x40 | (dst >= 8) << 2 | (src >= 8));
-  b[n++] = 0x0F;
-  b[n++] = opc;
-  b[n++] = (unsigned char)(0xC0 | (dst & 7) << 3 | (src & 7));
-  put(c, b, n);
-}
-
-enum { LD = 0x10, ST = 0x11, MOVAPD = 0x28, ADDSD = 0x58, MULSD = 0x59, SUBSD = 0x5C, DIVSD = 0x5E };
-
-static int cache_find(const codebuf *c, uint32_t r) {
-  for (int k = CACHE_LO; k < 16; k++)
-    if (c->held[k] == (int64_t)r) return k;
-  return -1;
-}
-
-static int cache_slot(codebuf *c, uint32_t r) { /* a free xmm, else the least recently used */
-  int best = CACHE_LO;
-  for (int k = CACHE_LO; k < 16; k++) {
-    if (c->held[k] < 0) {
-      best = k;
-      break;
-    }
-    if (c->age[k] < c->age[best]) best = k;
-  }
-  c->held[best] = r;
-  c->age[best] = ++c->clock;
-  return best;
-}
-
-static void cache_flush(codebuf *c) {
-  for (int k = 0; k < 16; k++) c->held[k] = -1;
-}
-
-/* xmm dst = dst opc register r (opc LD: dst = r); keep: r is read again soon, cache it */
-static void operand(codebuf *c, unsigned char opc, int dst, uint32_t r, int keep) {
-  int k = cache_find(c, r);
-  if (k < 0 && keep) {
-    k = cache_slot(c, r);
-    sd_mem(c, LD, k, r);
-  }
-  if (k < 0) {
-    sd_mem(c, opc, dst, r);
-    return;
-  }
-  c->age[k] = ++c->clock;
-  if (opc == LD) xmm_reg(c, 0x66, MOVAPD, dst, k);
-  else xmm_reg(c, 0xF2, opc, dst, k);
-}
-
-static int is_call(int op) {
-  return !(op == T_ADD || op == T_SUB || op == T_MUL || op == T_DIV || op == T_MULADD ||
-           op == T_MULSUB || op == T_NMULADD || op == T_MUL2ADD || op == T_MUL2SUB || op == T_SQR);
-}
-
-/* One entry; keep: bit j set if operand j is read again soon, bit 4 if the result is. */
-static void emit_entry(codebuf *c, int op, const entry *e, unsigned keep) {
-  int k0 = keep & 1, k1 = (keep >> 1) & 1, k2 = (keep >> 2) & 1, k3 = (keep >> 3) & 1;
-  switch (op) {
-  case T_ADD: case T_SUB: case T_MUL: case T_DIV: {
-    unsigned char o = op == T_ADD ? ADDSD : op == T_SUB ? SUBSD : op == T_MUL ? MULSD : DIVSD;
-    operand(c, LD, 0, e->a, k0);
-    operand(c, o, 0, e->b, k1);
-    break;
-  }
-  case T_MULADD: case T_MULSUB:
-    operand(c, LD, 0, e->a, k0);
-    operand(c, MULSD, 0, e->b, k1);
-    operand(c, op == T_MULADD ? ADDSD : SUBSD, 0, e->c, k2);
-    break;
-  case T_NMULADD:             /* C - A * B */
-    operand(c, LD, 1, e->a, k0);
-    operand(c, MULSD, 1, e->b, k1);
-    operand(c, LD, 0, e->c, k2);
-    xmm_reg(c, 0xF2, SUBSD, 0, 1);
-    break;
-  case T_MUL2ADD: case T_MUL2SUB:
-    operand(c, LD, 0, e->a, k0);
-    operand(c, MULSD, 0, e->b, k1);
-    operand(c, LD, 1, e->c, k2);
-    operand(c, MULSD, 1, e->e, k3);
-    xmm_reg(c, 0xF2, op == T_MUL2ADD ? ADDSD : SUBSD, 0, 1);
-    break;
-  case T_SQR:
-    operand(c, LD, 0, e->a, k0);
-    xmm_reg(c, 0xF2, MULSD, 0, 0);
-    break;
-  default: {                  /* xmm0..3 = operands (from memory); rax = the op's function */
-    uint32_t opnd[4] = {e->a, e->b, e->c, e->e};
-    int na = op_arity(op);
-    for (int j = 0; j < na; j++) sd_mem(c, LD, j, opnd[j]);
-    tape_fn fn = tape_fns[op];
-    uint64_t addr;
-    memcpy(&addr, &fn, sizeof addr);
-    unsigned char b[12] = {0x48, 0xB8};
-    for (int k = 0; k < 8; k++) b[2 + k] = (unsigned char)(addr >> (8 * k));
-    b[10] = 0xFF;
-    b[11] = 0xD0;
-    put(c, b, 12);
-    cache_flush(c);
-    break;
-  }
-  }
-  sd_mem(c, ST, 0, e->d);
-  int k = cache_find(c, e->d);
-  if (k >= 0) c->held[k] = -1;   /* it held the old value */
-  if (keep & 16) xmm_reg(c, 0x66, MOVAPD, cache_slot(c, e->d), 0);
-}
-
-/* void code(double *work, const double *x, const double *p, const double *u, double *out,
-**           const double *k) */
-static const unsigned char prologue[] = {
-  0x53, 0x55, 0x41, 0x54, 0x41, 0x55, 0x41, 0x56, 0x41, 0x57, /* push rbx rbp r12 r13 r14 r15 */
-  0x48, 0x83, 0xEC, 0x08,                                     /* sub rsp, 8: align calls */
-  0x48, 0x89, 0xFB,                                           /* mov rbx, rdi */
-  0x49, 0x89, 0xF5,                                           /* mov r13, rsi */
-  0x49, 0x89, 0xD6,                                           /* mov r14, rdx */
-  0x48, 0x89, 0xCD,                                           /* mov rbp, rcx */
-  0x4D, 0x89, 0xC7,                                           /* mov r15, r8 */
-  0x4D, 0x89, 0xCC,                                           /* mov r12, r9 */
-};
-static const unsigned char epilogue[] = {
-  0x48, 0x83, 0xC4, 0x08,                                     /* add rsp, 8 */
-  0x41, 0x5F, 0x41, 0x5E, 0x41, 0x5D, 0x41, 0x5C, 0x5D, 0x5B, /* pop r15 r14 r13 r12 rbp rbx */
-  0xC3,                                                       /* ret */
-};
-
-#define NATIVE_MAX_ENTRIES 4000000   /* beyond this the interpreter runs (code up to 480 MB) */
-#define NATIVE_ENTRY_BYTES 120       /* at most 4 cache loads, 4 operands, a call, a store, a move */
-
-static void native_free(bg_tape *t) {
-  if (t->code) munmap(t->code, t->code_size);
-  t->code = NULL;
-  t->code_size = 0;
-}
-
-static void native_compile(bg_tape *t) {
-  t->tried = 1;
-  /* operands are [base + 8 * index] with a 32-bit displacement */
-  if (native_mode() == 0 || t->ninstr > NATIVE_MAX_ENTRIES || (int64_t)t->nreg * 8 > INT32_MAX) return;
-  long page = sysconf(_SC_PAGESIZE);
-  if (page <= 0) return;
-  size_t need = sizeof prologue + sizeof epilogue + (size_t)t->ninstr * NATIVE_ENTRY_BYTES;
-  size_t size = (need + (size_t)page - 1) / (size_t)page * (size_t)page;
-  void *mem = mmap(NULL, size, PROT_READ | PROT_WRITE, MAP_PRIVATE | MAP_ANONYMOUS, -1, 0);
-  if (mem == MAP_FAILED) return;
-  /* keep flags, backwards: a read is worth caching if the same value is read again within
-  ** REUSE_WINDOW entries and before the next call */
-  unsigned char *keep = bg_malloc((size_t)(t->ninstr ? t->ninstr : 1));
-  unsigned char *ops = bg_malloc((size_t)(t->ninstr ? t->ninstr : 1));
-  int32_t *next = bg_malloc(((size_t)t->nreg + 1) * sizeof *next);
-  if (!keep || !ops || !next) {
-    bg_free(keep);
-    bg_free(ops);
-    bg_free(next);
-    munmap(mem, size);
-    return;
-  }
-  for (int b = 0, s = 0; b < t->nbatch; b++)
-    for (int i = 0; i < t->bat[b].n; i++) ops[s++] = t->bat[b].op;
-  for (int r = 0; r < t->nreg; r++) next[r] = INT32_MAX;
-  int32_t nextcall = INT32_MAX;
-  for (int s = t->ninstr - 1; s >= 0; s--) {
-    const entry *e = &t->ent[s];
-    uint32_t opnd[4] = {e->a, e->b, e->c, e->e};
-    int na = op_arity(ops[s]);
-    unsigned k = 0;
-    if (next[e->d] < nextcall && next[e->d] - s <= REUSE_WINDOW) k |= 16;
-    next[e->d] = INT32_MAX;
-    for (int j = 0; j < na; j++)
-      if (next[opnd[j]] < nextcall && next[opnd[j]] - s <= REUSE_WINDOW) k |= 1u << j;
-    for (int j = 0; j < na; j++) next[opnd[j]] = s;
-    keep[s] = (unsigned char)k;
-    if (is_call(ops[s])) nextcall = s;
-  }
-  codebuf c;
-  memset(&c, 0, sizeof c);
-  c.p = mem;
-  c.end = (unsigned char *)mem + size;
-  c.t = t;
-  cache_flush(&c);
-  put(&c, prologue, sizeof prologue);
-  for (int s = 0; s < t->ninstr; s++) emit_entry(&c, ops[s], &t->ent[s], keep[s]);
-  bg_free(keep);
-  bg_free(ops);
-  bg_free(next);
-  put(&c, epilogue, sizeof epilogue);
-  if (c.p > c.end || mprotect(mem, size, PROT_READ | PROT_EXEC) != 0) {
-    munmap(mem, size);
-    return;
-  }
-  t->code = mem;
-  t->code_size = size;
-  t->code_len = (size_t)(c.p - (unsigned char *)mem);
-}
-
-typedef void (*native_fn)(double *, const double *, const double *, const double *, double *,
-                          const double *);
-
-static void native_run(const bg_tape *t, double *work, const double *x, const double *p,
-                       const double *u, double *out) {
-  native_fn fn;
-  void *code = t->code;
-  memcpy(&fn, &code, sizeof fn);
-  fn(work, x, p, u, out, t->kval);
-}
-#else
-#define BG_HAVE_NATIVE 0
-static void native_free(bg_tape *t) { (void)t; }
-static void native_compile(bg_tape *t) { t->tried = 1; }
-#endif
-
-int bg_tape_is_native(const bg_tape *t) { return t && t->code != NULL; }
 int bg_tape_reads_time(const bg_tape *t) { return t && t->reads_time; }
-
-int bg_tape_translate(bg_tape *t) {
-  if (!t) return 0;
-  if (!t->tried) native_compile(t);
-  return t->code != NULL;
-}
 
 /* ---- evaluating ------------------------------------------------------------------------ */
 
@@ -844,22 +494,6 @@ static void copy_fixed(const bg_tape *t, double time, const double *x, const dou
 
 int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
                  double *work, double *out) {
-#if BG_HAVE_NATIVE
-  if (!t->code && !t->tried && ++((bg_tape *)t)->evals >= NATIVE_AFTER) /* a cache: see above */
-    native_compile((bg_tape *)t);
-  if (t->code) {
-    const double *xx = x ? x : t->zeros, *pp = p ? p : t->zeros, *uu = u ? u : t->zeros;
-    work[t->r_t] = time;
-    if (t->ninstr) native_run(t, work, xx, pp, uu, out);
-    copy_fixed(t, time, xx, pp, uu, out);
-    return 0;
-  }
-#endif
-  return bg_tape_eval_portable(t, time, x, p, u, work, out);
-}
-
-int bg_tape_eval_portable(const bg_tape *t, double time, const double *x, const double *p,
-                          const double *u, double *work, double *out) {
   double *R = work;
   load_region(R, p, t->np);
   load_region(R + t->r_x, x, t->nx);
@@ -970,14 +604,6 @@ void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud)
           t->ninstr, t->nbatch, nwork, t->nconst, t->nroots);
   fprintf(out, "; registers: %d work, then out[0..%d) from r%d, then the leaves (read in place)\n",
           nwork, t->nroots, nwork);
-  if (t->code)
-    fprintf(out, "; evaluated by native x86-64 code (%zu bytes); BG_TAPE_NATIVE=0: the interpreter\n",
-            t->code_len);
-  else if (BG_HAVE_NATIVE && !t->tried && native_mode() != 0)
-    fprintf(out, "; evaluated by the portable interpreter, by native code from evaluation %d on\n",
-            NATIVE_AFTER);
-  else
-    fprintf(out, "; evaluated by the portable interpreter\n");
   explain_ctx c = {t, namer, ud, bg_calloc((size_t)t->r_k + 1, sizeof(int32_t)), 0};
   char buf[128];
   const entry *e = t->ent;

@@ -511,77 +511,6 @@ static void test_tape_random(void **state) {
   }
 }
 
-/* The native code (x86-64 Linux) and the portable interpreter run the same arithmetic in the
-** same order, so they must agree to the bit, on random DAGs that use every op and on a tape
-** large enough that its registers need wide displacements. */
-static void test_tape_native_matches_interpreter(void **state) {
-  (void)state;
-  const char *env = getenv("BG_TAPE_NATIVE");
-  int want_native = 0;
-#if defined(__x86_64__) && defined(__linux__)
-  want_native = !(env && strcmp(env, "0") == 0);
-#endif
-  enum { NPOOL = 400, NROOTS = 12 };
-  bg_ex pool[NPOOL], roots[NROOTS];
-  for (int rep = 0; rep < 40; rep++) {
-    bg_dag *d = bg_dag_new();
-    assert_int_equal(random_dag(d, pool, NPOOL, roots, NROOTS), 0);
-    roots[0] = pool[0];
-    roots[1] = pool[9];
-    roots[2] = pool[3];   /* a parameter root */
-    roots[3] = pool[7];   /* time */
-    bg_tape *t = bg_tape_compile(d, roots, NROOTS);
-    assert_non_null(t);
-    assert_int_equal(bg_tape_translate(t), want_native);
-    double *w = malloc((bg_tape_work_size(t) + 1) * sizeof *w), o1[NROOTS], o2[NROOTS];
-    for (int trial = 0; trial < 10; trial++) {
-      double x[3], p[2], u[2], tm = urange(-3, 3);
-      for (int i = 0; i < 3; i++) x[i] = urange(-3, 3);
-      for (int i = 0; i < 2; i++) p[i] = urange(-3, 3);
-      for (int i = 0; i < 2; i++) u[i] = urange(-3, 3);
-      int nulls = trial == 9;   /* NULL arrays read as zeros on both paths */
-      bg_tape_eval(t, tm, nulls ? NULL : x, nulls ? NULL : p, nulls ? NULL : u, w, o1);
-      bg_tape_eval_portable(t, tm, nulls ? NULL : x, nulls ? NULL : p, nulls ? NULL : u, w, o2);
-      for (int k = 0; k < NROOTS; k++)
-        if (!same_value(o1[k], o2[k]))
-          fail_msg("rep %d root %d: native %.17g, interpreter %.17g", rep, k, o1[k], o2[k]);
-    }
-    free(w);
-    bg_tape_free(t);
-    bg_dag_free(d);
-  }
-  /* 60 000 chained entries over 5 000 states and parameters: registers far past 2^16 */
-  bg_dag *d = bg_dag_new();
-  enum { NBIG = 5000 };
-  bg_ex acc = X(d, 0), big[3];
-  for (int i = 0; i < 20000; i++) {
-    acc = bg_dag_add(d, bg_dag_mul(d, acc, P(d, i % NBIG)), X(d, (i * 7) % NBIG));
-    acc = OP1(d, BG_OP_TANH, acc);
-  }
-  big[0] = acc;
-  big[1] = bg_dag_sub(d, acc, X(d, NBIG - 1));
-  big[2] = X(d, NBIG - 2);
-  bg_tape *t = bg_tape_compile(d, big, 3);
-  assert_non_null(t);
-  assert_int_equal(bg_tape_translate(t), want_native);
-  double *x = malloc(NBIG * sizeof *x), *p = malloc(NBIG * sizeof *p);
-  double *w = malloc(bg_tape_work_size(t) * sizeof *w), o1[3], o2[3];
-  for (int i = 0; i < NBIG; i++) {
-    x[i] = urange(-1, 1);
-    p[i] = urange(-1, 1);
-  }
-  bg_tape_eval(t, 0, x, p, NULL, w, o1);
-  bg_tape_eval_portable(t, 0, x, p, NULL, w, o2);
-  for (int k = 0; k < 3; k++) assert_true(same_value(o1[k], o2[k]));
-  assert_true(close_enough(o1[0], bg_dag_eval(d, big[0], 0, x, p, NULL, NULL), 1e-12));
-  assert_true(same_value(o1[2], x[NBIG - 2]));
-  free(x);
-  free(p);
-  free(w);
-  bg_tape_free(t);
-  bg_dag_free(d);
-}
-
 static void test_tape_ops_and_explain(void **state) {
   (void)state;
   bg_dag *d = bg_dag_new();
@@ -684,37 +613,6 @@ static void test_emit_c_compiles(void **state) {
   bg_dag_free(d);
 }
 
-/* ---- large blocks -------------------------------------------------------------------------- */
-
-/* Blocks of 128 KiB and more are mappings of their own (kept for reuse when freed): moving between
-** them and malloc blocks must keep the contents, and a reused block must be fully usable. */
-static void test_mem_large_blocks(void **state) {
-  (void)state;
-  size_t big = (size_t)3 << 20, bigger = (size_t)5 << 20, small = 100;
-  for (int round = 0; round < 3; round++) {   /* later rounds reuse the kept blocks */
-    unsigned char *p = bg_malloc(big);
-    assert_non_null(p);
-    for (size_t i = 0; i < big; i++) p[i] = (unsigned char)(i * 7 + round);
-    p = bg_realloc(p, bigger);                       /* large -> larger */
-    assert_non_null(p);
-    for (size_t i = 0; i < big; i += 4093) assert_int_equal(p[i], (unsigned char)(i * 7 + round));
-    memset(p + big, 0xAB, bigger - big);
-    p = bg_realloc(p, small);                        /* large -> malloc block */
-    assert_non_null(p);
-    for (size_t i = 0; i < small; i++) assert_int_equal(p[i], (unsigned char)(i * 7 + round));
-    p = bg_resize(p, small, big);                    /* malloc block -> large */
-    assert_non_null(p);
-    for (size_t i = 0; i < small; i++) assert_int_equal(p[i], (unsigned char)(i * 7 + round));
-    memset(p, 0x5A, big);
-    bg_free(p);
-    unsigned char *q = bg_resize(NULL, 0, bigger);   /* a fresh large block */
-    assert_non_null(q);
-    memset(q, 1, bigger);
-    bg_free(q);
-  }
-  bg_free(NULL);
-}
-
 /* ---- out of memory ------------------------------------------------------------------------ */
 
 /* Build, differentiate, substitute, tape and emit; returns 0 if all succeeded.  Any failure must
@@ -789,9 +687,7 @@ int main(void) {
     cmocka_unit_test(test_print),
     cmocka_unit_test(test_tape_random),
     cmocka_unit_test(test_tape_ops_and_explain),
-    cmocka_unit_test(test_tape_native_matches_interpreter),
     cmocka_unit_test(test_emit_c_compiles),
-    cmocka_unit_test(test_mem_large_blocks),
     cmocka_unit_test(test_out_of_memory),
   };
   return cmocka_run_group_tests(tests, NULL, NULL);
