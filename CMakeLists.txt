@@ -27,6 +27,7 @@ pkg_check_modules(LAPACKE REQUIRED IMPORTED_TARGET lapacke)
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
 pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET matio)
 pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
+pkg_check_modules(JANSSON REQUIRED IMPORTED_TARGET jansson)
 find_library(SUN_CVODE sundials_cvode REQUIRED)
 find_library(SUN_KINSOL sundials_kinsol REQUIRED)
 find_library(SUN_NVEC sundials_nvecserial REQUIRED)
@@ -35,18 +36,28 @@ find_library(SUN_MATDENSE sundials_sunmatrixdense REQUIRED)
 find_library(LAPACK_LIB lapack REQUIRED)
 
 # ---- the bond-graph engine (library + bg command) -------------------------------------
+# Only what include/bg.h marks BG_API is exported; the rest of the library is hidden.
 file(GLOB BG_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/*.c)
 list(FILTER BG_SOURCES EXCLUDE REGEX ".*/bg_main\\.c$")
 add_library(bgengine STATIC ${BG_SOURCES})
+set_target_properties(bgengine PROPERTIES C_VISIBILITY_PRESET hidden OUTPUT_NAME bg)
 target_include_directories(bgengine PUBLIC ${CMAKE_SOURCE_DIR}/include PRIVATE ${CMAKE_SOURCE_DIR}/src)
 target_link_libraries(bgengine PUBLIC PkgConfig::UDUNITS PkgConfig::LAPACKE ${LAPACK_LIB}
   ${SUN_CVODE} ${SUN_KINSOL} ${SUN_LSDENSE} ${SUN_MATDENSE} ${SUN_NVEC} m)
 
+# ---- the command-line support layer (include/bg_cli.h), shared by bg and ctba ---------------
+file(GLOB CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/cli/*.c)
+add_library(bgcli STATIC ${CLI_SOURCES})
+set_target_properties(bgcli PROPERTIES C_VISIBILITY_PRESET hidden OUTPUT_NAME bgcli)
+target_include_directories(bgcli PUBLIC ${CMAKE_SOURCE_DIR}/include)
+target_compile_definitions(bgcli PRIVATE BG_VERSION="${PROJECT_VERSION}")
+target_link_libraries(bgcli PUBLIC bgengine PkgConfig::JANSSON)
+
 add_executable(bg ${CMAKE_SOURCE_DIR}/src/bg_main.c)
-target_include_directories(bg PRIVATE ${CMAKE_SOURCE_DIR}/src)
-target_link_libraries(bg PRIVATE bgengine)
+target_link_libraries(bg PRIVATE bgcli)
 
 # ---- the CTBA application (ctba command) ----------------------------------------------
+# The application sees only the public headers (include/) and its own (app/).
 # The vehicle's .bg files are embedded in the binary so every command works with no file.
 file(GLOB CTBA_MODEL_FILES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/model/*.bg)
 set(EMBED_C ${CMAKE_BINARY_DIR}/ctba_embedded_models.c)
@@ -57,8 +68,8 @@ add_custom_command(OUTPUT ${EMBED_C}
 file(GLOB CTBA_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/app/*.c)
 list(FILTER CTBA_SOURCES EXCLUDE REGEX ".*/ctba_main\\.c$")
 add_library(ctbaapp STATIC ${CTBA_SOURCES} ${EMBED_C})
-target_include_directories(ctbaapp PUBLIC ${CMAKE_SOURCE_DIR}/app PRIVATE ${CMAKE_SOURCE_DIR}/src)
-target_link_libraries(ctbaapp PUBLIC bgengine PkgConfig::PLPLOT PkgConfig::MATIO)
+target_include_directories(ctbaapp PUBLIC ${CMAKE_SOURCE_DIR}/app)
+target_link_libraries(ctbaapp PUBLIC bgcli PkgConfig::PLPLOT PkgConfig::MATIO)
 
 add_executable(ctba ${CMAKE_SOURCE_DIR}/app/ctba_main.c)
 target_link_libraries(ctba PRIVATE ctbaapp)

@@ -16,6 +16,7 @@
 #define CTBA_H
 
 #include "bg.h"
+#include "bg_cli.h"
 #include "ctba_params.h"
 
 #include <stddef.h>
@@ -107,8 +108,7 @@ int ctba_kc_run_tests(const ctba_ctx *ctx, const ctba_kc_test *tests, int ntests
 ** measured data) "comparison" go into its currently open object; when table is not NULL the
 ** metrics (and comparison) table is printed there.  The measured file is checked completely
 ** first: a bad file is refused with "FILE:LINE:COL: error: ..." in err and nothing written. */
-typedef struct ctba_json ctba_json;     /* ctba_out.h */
-int ctba_kc_write(const ctba_ctx *ctx, const ctba_kc_result *res, int nres, const char *dir, const char *measured_csv, ctba_json *json, FILE *table, char *err, size_t errlen);
+int ctba_kc_write(const ctba_ctx *ctx, const ctba_kc_result *res, int nres, const char *dir, const char *measured_csv, bg_json *json, FILE *table, char *err, size_t errlen);
 
 /* Step steer (ctba_dyn.c). */
 typedef struct {
@@ -141,11 +141,10 @@ int ctba_step_steer_sim(bg_model *m, const ctba_step_opts *o, ctba_step_result *
 void ctba_step_result_free(ctba_step_result *r);   /* accepts NULL; frees hist */
 /* Look up a metric by JSON key: its value, or NaN. */
 double ctba_step_metric(const ctba_step_result *r, const char *key);
-typedef struct ctba_json ctba_json;     /* ctba_out.h */
 /* Write the time histories (DIR/step_steer.csv, .mat), the figures (step_steer.png/.svg,
 ** step_steer_tyres.png/.svg) and, when json is not NULL, the members "metrics", "run" and
 ** "files" into json's currently open object. */
-int ctba_step_write(const ctba_step_result *r, const char *dir, ctba_json *json, char *err, size_t errlen);
+int ctba_step_write(const ctba_step_result *r, const char *dir, bg_json *json, char *err, size_t errlen);
 
 /* ISO 7401 analysis of one response channel y(t), n samples: t0 is the instant the input
 ** reaches 50 % of its final value; steady = mean over [t_end - 0.5 s, t_end]; response time =

@@ -16,7 +16,6 @@
 #include "ctba.h"
 #include "ctba_out.h"
 
-#include "bg_mem.h"
 
 #include <ctype.h>
 #include <errno.h>
@@ -599,7 +598,7 @@ static int plot_hist(const ctba_table *t, const char *dir, const char *base, con
 
 static int write_tables(const ctba_table *t, const char *dir, const char *base, char *err, size_t errlen) {
   char path[4200];
-  int rc = ctba_mkdir_p(dir, err, errlen);
+  int rc = bg_cli_mkdir_p(dir, err, errlen);
   if (rc) return rc;
   snprintf(path, sizeof path, "%s/%s.csv", dir, base);
   if ((rc = ctba_table_write_csv(t, path, err, errlen))) return rc;
@@ -607,23 +606,23 @@ static int write_tables(const ctba_table *t, const char *dir, const char *base, 
   return ctba_table_write_mat(t, path, err, errlen);
 }
 
-static void json_files(ctba_json *j, const char *base, int tyres) {
+static void json_files(bg_json *j, const char *base, int tyres) {
   static const char *const ext[] = {"csv", "mat", "png", "svg"};
   char name[300];
-  ctba_json_key(j, "files");
-  ctba_json_begin_array(j);
+  bg_json_key(j, "files");
+  bg_json_begin_array(j);
   for (int i = 0; i < 4; i++) {
     snprintf(name, sizeof name, "%s.%s", base, ext[i]);
-    ctba_json_string(j, name);
+    bg_json_string(j, name);
   }
   for (int i = 2; tyres && i < 4; i++) {
     snprintf(name, sizeof name, "%s_tyres.%s", base, ext[i]);
-    ctba_json_string(j, name);
+    bg_json_string(j, name);
   }
-  ctba_json_end_array(j);
+  bg_json_end_array(j);
 }
 
-int ctba_step_write(const ctba_step_result *r, const char *dir, ctba_json *json, char *err, size_t errlen) {
+int ctba_step_write(const ctba_step_result *r, const char *dir, bg_json *json, char *err, size_t errlen) {
   if (!r || !r->hist || !dir) return set_err(err, errlen, BG_EARG, "no step-steer result to write");
   int rc = write_tables(r->hist, dir, "step_steer", err, errlen);
   if (!rc) {
@@ -638,24 +637,24 @@ int ctba_step_write(const ctba_step_result *r, const char *dir, ctba_json *json,
     rc = plot_hist(r->hist, dir, "step_steer", title, err, errlen);
   }
   if (rc || !json) return rc;
-  ctba_json_key(json, "metrics");
-  ctba_json_begin_object(json);
+  bg_json_key(json, "metrics");
+  bg_json_begin_object(json);
   for (int i = 0; i < r->nmetrics; i++) {
-    ctba_json_key(json, r->metrics[i].name);
-    ctba_json_number(json, r->metrics[i].value);
+    bg_json_key(json, r->metrics[i].name);
+    bg_json_number(json, r->metrics[i].value);
   }
-  ctba_json_end_object(json);
-  ctba_json_key(json, "run");
-  ctba_json_begin_object(json);
-  ctba_json_key(json, "settled");
-  ctba_json_bool(json, r->settled);
-  ctba_json_key(json, "speed_dev_max_kph");
-  ctba_json_number(json, r->speed_dev_max_kph);
-  ctba_json_key(json, "drive_torque_ss_N_m");
-  ctba_json_number(json, r->drive_torque_ss_Nm);
-  ctba_json_key(json, "drive_torque_max_N_m");
-  ctba_json_number(json, r->drive_torque_max_Nm);
-  ctba_json_end_object(json);
+  bg_json_end_object(json);
+  bg_json_key(json, "run");
+  bg_json_begin_object(json);
+  bg_json_key(json, "settled");
+  bg_json_bool(json, r->settled);
+  bg_json_key(json, "speed_dev_max_kph");
+  bg_json_number(json, r->speed_dev_max_kph);
+  bg_json_key(json, "drive_torque_ss_N_m");
+  bg_json_number(json, r->drive_torque_ss_Nm);
+  bg_json_key(json, "drive_torque_max_N_m");
+  bg_json_number(json, r->drive_torque_max_Nm);
+  bg_json_end_object(json);
   json_files(json, "step_steer", 1);
   return 0;
 }
@@ -711,41 +710,41 @@ int ctba_cmd_step_steer(ctba_ctx *ctx, int argc, char **argv) {
     return 1;
   }
   const char *dir = ctx->out_dir ? ctx->out_dir : "ctba-step-steer";
-  ctba_json *j = ctx->json ? ctba_json_new_stream(stdout) : NULL;
+  bg_json *j = ctx->json ? bg_json_new_stream(stdout) : NULL;
   if (ctx->json && !j) {
     ctba_step_result_free(&r);
     fprintf(stderr, "ctba: error: out of memory\n");
     return 1;
   }
   if (j) {
-    ctba_json_begin_object(j);
-    ctba_json_key(j, "test");
-    ctba_json_string(j, "step_steer");
-    ctba_json_key(j, "speed_kph");
-    ctba_json_number(j, o.speed_kph);
-    ctba_json_key(j, "steer_deg");
-    ctba_json_number(j, o.steer_deg);
-    ctba_json_key(j, "ramp_s");
-    ctba_json_number(j, o.ramp_s);
-    ctba_json_key(j, "out_dir");
-    ctba_json_string(j, dir);
+    bg_json_begin_object(j);
+    bg_json_key(j, "test");
+    bg_json_string(j, "step_steer");
+    bg_json_key(j, "speed_kph");
+    bg_json_number(j, o.speed_kph);
+    bg_json_key(j, "steer_deg");
+    bg_json_number(j, o.steer_deg);
+    bg_json_key(j, "ramp_s");
+    bg_json_number(j, o.ramp_s);
+    bg_json_key(j, "out_dir");
+    bg_json_string(j, dir);
     /* the ISO 7401 metrics at the top level as well as under "metrics" (with the run's details) */
     for (int k = 0; k < r.nmetrics; k++) {
-      ctba_json_key(j, r.metrics[k].name);
-      ctba_json_number(j, r.metrics[k].value);
+      bg_json_key(j, r.metrics[k].name);
+      bg_json_number(j, r.metrics[k].value);
     }
   }
   int rc = ctba_step_write(&r, dir, j, err, sizeof err);
   if (rc) {
     fprintf(stderr, "ctba: error: step steer: %s\n", err);
-    ctba_json_free(&j);
+    bg_json_free(&j);
     ctba_step_result_free(&r);
     return 1;
   }
   if (j) {
-    ctba_json_end_object(j);
-    rc = ctba_json_finish(j);
-    ctba_json_free(&j);
+    bg_json_end_object(j);
+    rc = bg_json_finish(j);
+    bg_json_free(&j);
   } else if (!ctx->quiet) {
     show_metrics_text(&r, &o);
     printf("  results in %s/ (step_steer.csv .mat .png .svg, step_steer_tyres.png .svg)\n", dir);
@@ -1256,12 +1255,12 @@ out:
   return rc;
 }
 
-static void json_extremes(ctba_json *j, const ctba_table *t) {
+static void json_extremes(bg_json *j, const ctba_table *t) {
   static const int cols[] = {H_YAW, H_AY, H_BETA, H_ROLL, H_SPEED, H_TOE_RL, H_TOE_RR, H_CAM_RL, H_CAM_RR,
                              H_FY_F, H_FY_RL, H_FY_RR, H_N_FL, H_N_FR, H_N_RL, H_N_RR, H_TQ_RL, H_TQ_RR};
   size_t n = ctba_table_nrows(t);
-  ctba_json_key(j, "extremes");
-  ctba_json_begin_object(j);
+  bg_json_key(j, "extremes");
+  bg_json_begin_object(j);
   for (size_t k = 0; k < sizeof cols / sizeof cols[0]; k++) {
     const double *v = ctba_table_column(t, (size_t)cols[k]);
     double lo = INFINITY, hi = -INFINITY;
@@ -1271,19 +1270,19 @@ static void json_extremes(ctba_json *j, const ctba_table *t) {
     }
     char key[96];
     snprintf(key, sizeof key, "%s", hist_cols[cols[k]].name);
-    ctba_json_key(j, key);
-    ctba_json_begin_object(j);
-    ctba_json_key(j, "unit");
-    ctba_json_string(j, hist_cols[cols[k]].unit);
-    ctba_json_key(j, "min");
-    ctba_json_number(j, lo);
-    ctba_json_key(j, "max");
-    ctba_json_number(j, hi);
-    ctba_json_key(j, "final");
-    ctba_json_number(j, n ? v[n - 1] : NAN);
-    ctba_json_end_object(j);
+    bg_json_key(j, key);
+    bg_json_begin_object(j);
+    bg_json_key(j, "unit");
+    bg_json_string(j, hist_cols[cols[k]].unit);
+    bg_json_key(j, "min");
+    bg_json_number(j, lo);
+    bg_json_key(j, "max");
+    bg_json_number(j, hi);
+    bg_json_key(j, "final");
+    bg_json_number(j, n ? v[n - 1] : NAN);
+    bg_json_end_object(j);
   }
-  ctba_json_end_object(j);
+  bg_json_end_object(j);
 }
 
 /* The linear tyre springs also pull: a normal load below zero means the wheel has lifted off and
@@ -1337,25 +1336,25 @@ int ctba_cmd_simulate(ctba_ctx *ctx, int argc, char **argv) {
   if (rc) {
     fprintf(stderr, "ctba: error: %s\n", err);
   } else if (ctx->json) {
-    ctba_json *j = ctba_json_new_stream(stdout);
-    ctba_json_begin_object(j);
-    ctba_json_key(j, "scenario");
-    ctba_json_string(j, argv[0]);
-    ctba_json_key(j, "duration_s");
-    ctba_json_number(j, s->duration);
-    ctba_json_key(j, "speed_kph");
-    ctba_json_number(j, s->speed * KPH);
-    ctba_json_key(j, "speed_hold");
-    ctba_json_bool(j, s->hold);
-    ctba_json_key(j, "samples");
-    ctba_json_integer(j, (long long)ctba_table_nrows(t));
-    ctba_json_key(j, "out_dir");
-    ctba_json_string(j, dir);
+    bg_json *j = bg_json_new_stream(stdout);
+    bg_json_begin_object(j);
+    bg_json_key(j, "scenario");
+    bg_json_string(j, argv[0]);
+    bg_json_key(j, "duration_s");
+    bg_json_number(j, s->duration);
+    bg_json_key(j, "speed_kph");
+    bg_json_number(j, s->speed * KPH);
+    bg_json_key(j, "speed_hold");
+    bg_json_bool(j, s->hold);
+    bg_json_key(j, "samples");
+    bg_json_integer(j, (long long)ctba_table_nrows(t));
+    bg_json_key(j, "out_dir");
+    bg_json_string(j, dir);
     json_extremes(j, t);
     json_files(j, stem, 1);
-    ctba_json_end_object(j);
-    rc = ctba_json_finish(j);
-    ctba_json_free(&j);
+    bg_json_end_object(j);
+    rc = bg_json_finish(j);
+    bg_json_free(&j);
   } else if (!ctx->quiet) {
     size_t n = ctba_table_nrows(t);
     printf("%s: %.2f s at %.1f km/h (%s), %zu samples\n", argv[0], s->duration, s->speed * KPH,

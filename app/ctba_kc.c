@@ -20,7 +20,6 @@
 #include "ctba.h"
 #include "ctba_out.h"
 
-#include "bg_mem.h"
 
 #include <ctype.h>
 #include <errno.h>
@@ -761,88 +760,88 @@ static int kc_compare(const kc_measured *m, const ctba_kc_result *res, int nres,
 /* ---- writers ---------------------------------------------------------------------------- */
 
 /* The metrics of one result as JSON members of the open object; "a.b" names nest. */
-static void json_metrics(ctba_json *j, const ctba_kc_result *r) {
+static void json_metrics(bg_json *j, const ctba_kc_result *r) {
   char open[64] = "";
   for (int i = 0; i < r->nmetrics; i++) {
     const char *name = r->metrics[i].name, *dot = strchr(name, '.');
     size_t pl = dot ? (size_t)(dot - name) : 0;
     if (open[0] && (!dot || strlen(open) != pl || strncmp(open, name, pl))) {
-      ctba_json_end_object(j);
+      bg_json_end_object(j);
       open[0] = 0;
     }
     if (dot && !open[0]) {
       snprintf(open, sizeof open, "%.*s", (int)pl, name);
-      ctba_json_key(j, open);
-      ctba_json_begin_object(j);
+      bg_json_key(j, open);
+      bg_json_begin_object(j);
     }
-    ctba_json_key(j, dot ? dot + 1 : name);
-    ctba_json_number(j, r->metrics[i].value);
+    bg_json_key(j, dot ? dot + 1 : name);
+    bg_json_number(j, r->metrics[i].value);
   }
-  if (open[0]) ctba_json_end_object(j);
+  if (open[0]) bg_json_end_object(j);
 }
 
-static void json_all(ctba_json *j, const ctba_kc_result *res, int nres, int steps,
+static void json_all(bg_json *j, const ctba_kc_result *res, int nres, int steps,
                      const char *measured, const kc_cmp *cmp, int ncmp) {
   for (int i = 0; i < nres; i++) {
-    ctba_json_key(j, ctba_kc_test_key(res[i].test));
-    ctba_json_begin_object(j);
+    bg_json_key(j, ctba_kc_test_key(res[i].test));
+    bg_json_begin_object(j);
     json_metrics(j, &res[i]);
-    ctba_json_end_object(j);
+    bg_json_end_object(j);
   }
-  ctba_json_key(j, "fit_ranges");
-  ctba_json_begin_object(j);
+  bg_json_key(j, "fit_ranges");
+  bg_json_begin_object(j);
   for (int i = 0; i < nres; i++) {
     const kc_spec *s = &kc_specs[res[i].test];
     const double *x = res[i].curves ? ctba_table_column(res[i].curves, COL_X) : NULL;
     size_t n = res[i].curves ? ctba_table_nrows(res[i].curves) : 0;
-    ctba_json_key(j, s->key);
-    ctba_json_begin_object(j);
-    ctba_json_key(j, "input");
-    ctba_json_string(j, s->xname);
-    ctba_json_key(j, "unit");
-    ctba_json_string(j, s->xunit);
-    ctba_json_key(j, "from");
-    ctba_json_number(j, n ? x[0] : NAN);
-    ctba_json_key(j, "to");
-    ctba_json_number(j, n ? x[n - 1] : NAN);
-    ctba_json_key(j, "steps");
-    ctba_json_integer(j, n ? (long long)n - 1 : steps);
-    ctba_json_end_object(j);
+    bg_json_key(j, s->key);
+    bg_json_begin_object(j);
+    bg_json_key(j, "input");
+    bg_json_string(j, s->xname);
+    bg_json_key(j, "unit");
+    bg_json_string(j, s->xunit);
+    bg_json_key(j, "from");
+    bg_json_number(j, n ? x[0] : NAN);
+    bg_json_key(j, "to");
+    bg_json_number(j, n ? x[n - 1] : NAN);
+    bg_json_key(j, "steps");
+    bg_json_integer(j, n ? (long long)n - 1 : steps);
+    bg_json_end_object(j);
   }
-  ctba_json_end_object(j);
+  bg_json_end_object(j);
   if (!measured) return;
-  ctba_json_key(j, "comparison");
-  ctba_json_begin_object(j);
-  ctba_json_key(j, "file");
-  ctba_json_string(j, measured);
+  bg_json_key(j, "comparison");
+  bg_json_begin_object(j);
+  bg_json_key(j, "file");
+  bg_json_string(j, measured);
   for (int i = 0; i < ncmp;) {
     ctba_kc_test t = cmp[i].test;
-    ctba_json_key(j, ctba_kc_test_key(t));
-    ctba_json_begin_object(j);
+    bg_json_key(j, ctba_kc_test_key(t));
+    bg_json_begin_object(j);
     for (; i < ncmp && cmp[i].test == t; i++) {
       char unit[32];
       snprintf(unit, sizeof unit, "deg/%s", kc_specs[t].xunit);
-      ctba_json_key(j, meas_curve[cmp[i].curve]);
-      ctba_json_begin_object(j);
-      ctba_json_key(j, "points");
-      ctba_json_integer(j, cmp[i].npoints);
-      ctba_json_key(j, "slope_unit");
-      ctba_json_string(j, unit);
-      ctba_json_key(j, "sim_slope");
-      ctba_json_number(j, cmp[i].sim_slope);
-      ctba_json_key(j, "measured_slope");
-      ctba_json_number(j, cmp[i].meas_slope);
-      ctba_json_key(j, "ratio");
-      ctba_json_number(j, cmp[i].ratio);
-      ctba_json_key(j, "sign_agree");
-      ctba_json_bool(j, cmp[i].sign_agree);
-      ctba_json_key(j, "rms_deg");
-      ctba_json_number(j, cmp[i].rms_deg);
-      ctba_json_end_object(j);
+      bg_json_key(j, meas_curve[cmp[i].curve]);
+      bg_json_begin_object(j);
+      bg_json_key(j, "points");
+      bg_json_integer(j, cmp[i].npoints);
+      bg_json_key(j, "slope_unit");
+      bg_json_string(j, unit);
+      bg_json_key(j, "sim_slope");
+      bg_json_number(j, cmp[i].sim_slope);
+      bg_json_key(j, "measured_slope");
+      bg_json_number(j, cmp[i].meas_slope);
+      bg_json_key(j, "ratio");
+      bg_json_number(j, cmp[i].ratio);
+      bg_json_key(j, "sign_agree");
+      bg_json_bool(j, cmp[i].sign_agree);
+      bg_json_key(j, "rms_deg");
+      bg_json_number(j, cmp[i].rms_deg);
+      bg_json_end_object(j);
     }
-    ctba_json_end_object(j);
+    bg_json_end_object(j);
   }
-  ctba_json_end_object(j);
+  bg_json_end_object(j);
 }
 
 static void print_table(FILE *out, const ctba_kc_result *res, int nres, const char *measured,
@@ -950,20 +949,20 @@ static int write_comparison_csv(const kc_cmp *cmp, int ncmp, const char *dir, ch
                                 size_t errlen) {
   char path[4096];
   snprintf(path, sizeof path, "%s/kc_comparison.csv", dir);
-  ctba_afile *af = NULL;
-  int rc = ctba_afile_open(&af, path, err, errlen);
+  bg_afile *af = NULL;
+  int rc = bg_afile_open(&af, path, err, errlen);
   if (rc) return rc;
-  FILE *o = ctba_afile_stream(af);
+  FILE *o = bg_afile_stream(af);
   fprintf(o, "test,curve,points,slope_unit,sim_slope,measured_slope,ratio,sign_agree,rms_deg\n");
   for (int i = 0; i < ncmp; i++)
     fprintf(o, "%s,%s,%d,deg/%s,%.9g,%.9g,%.9g,%d,%.9g\n", ctba_kc_test_name(cmp[i].test),
             meas_curve[cmp[i].curve], cmp[i].npoints, kc_specs[cmp[i].test].xunit,
             cmp[i].sim_slope, cmp[i].meas_slope, cmp[i].ratio, cmp[i].sign_agree, cmp[i].rms_deg);
-  return ctba_afile_commit(&af, err, errlen);
+  return bg_afile_commit(&af, err, errlen);
 }
 
 int ctba_kc_write(const ctba_ctx *ctx, const ctba_kc_result *res, int nres, const char *dir,
-                  const char *measured_csv, ctba_json *json, FILE *table, char *err,
+                  const char *measured_csv, bg_json *json, FILE *table, char *err,
                   size_t errlen) {
   (void)ctx;
   kc_measured meas;
@@ -988,7 +987,7 @@ int ctba_kc_write(const ctba_ctx *ctx, const ctba_kc_result *res, int nres, cons
   }
   if (dir) {
     char path[4096];
-    if ((rc = ctba_mkdir_p(dir, err, errlen))) goto done;
+    if ((rc = bg_cli_mkdir_p(dir, err, errlen))) goto done;
     for (int i = 0; !rc && i < nres; i++) {
       snprintf(path, sizeof path, "%s/kc_%s.csv", dir, ctba_kc_test_key(res[i].test));
       rc = ctba_table_write_csv(res[i].curves, path, err, errlen);
@@ -996,25 +995,25 @@ int ctba_kc_write(const ctba_ctx *ctx, const ctba_kc_result *res, int nres, cons
     }
     if (!rc && measured_csv) rc = write_comparison_csv(cmp, ncmp, dir, err, errlen);
     if (!rc) {
-      ctba_json *j = ctba_json_new();
+      bg_json *j = bg_json_new();
       if (!j) {
         snprintf(err, errlen, "out of memory");
         rc = BG_ENOMEM;
         goto done;
       }
-      ctba_json_begin_object(j);
+      bg_json_begin_object(j);
       json_all(j, res, nres, 0, measured_csv, cmp, ncmp);
-      ctba_json_end_object(j);
+      bg_json_end_object(j);
       snprintf(path, sizeof path, "%s/kc.json", dir);
-      rc = ctba_json_write_file(j, path, err, errlen);
-      ctba_json_free(&j);
+      rc = bg_json_write_file(j, path, err, errlen);
+      bg_json_free(&j);
     }
     if (rc) goto done;
   }
   if (json) {
     json_all(json, res, nres, 0, measured_csv, cmp, ncmp);
-    if (ctba_json_errmsg(json)[0]) {
-      snprintf(err, errlen, "K&C JSON: %s", ctba_json_errmsg(json));
+    if (bg_json_errmsg(json)[0]) {
+      snprintf(err, errlen, "K&C JSON: %s", bg_json_errmsg(json));
       rc = BG_ESTATE;
     }
   }
@@ -1077,15 +1076,15 @@ int ctba_cmd_kc(ctba_ctx *ctx, int argc, char **argv) {
     fprintf(stderr, "ctba kc: error: %s\n", err);
     return 1;
   }
-  ctba_json *j = NULL;
+  bg_json *j = NULL;
   if (ctx->json) {
-    j = ctba_json_new();
+    j = bg_json_new();
     if (!j) {
       fprintf(stderr, "ctba kc: error: out of memory\n");
       rc = 1;
       goto done;
     }
-    ctba_json_begin_object(j);
+    bg_json_begin_object(j);
   }
   rc = ctba_kc_write(ctx, res, ntests, dir, measured, j, j ? NULL : stdout, err, sizeof err);
   if (rc) {
@@ -1096,14 +1095,14 @@ int ctba_cmd_kc(ctba_ctx *ctx, int argc, char **argv) {
     goto done;
   }
   if (j) {
-    ctba_json_end_object(j);
-    ctba_json_finish(j);
-    fputs(ctba_json_text(j, NULL), stdout);
+    bg_json_end_object(j);
+    bg_json_finish(j);
+    fputs(bg_json_text(j, NULL), stdout);
   } else if (!ctx->quiet) {
     printf("\ncurves and plots in %s/\n", dir);
   }
 done:
-  ctba_json_free(&j);
+  bg_json_free(&j);
   for (int i = 0; i < ntests; i++) ctba_kc_result_free(&res[i]);
   return rc;
 }

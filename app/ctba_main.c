@@ -80,7 +80,7 @@ static int cmd_graph(ctba_ctx *ctx, int argc, char **argv) {
   const char *dir = ctx->out_dir ? ctx->out_dir : "ctba-graph";
   if (argc > 0) return fail("graph takes no arguments besides --out DIR");
   char err[1024];
-  if (ctba_mkdir_p(dir, err, sizeof err)) return fail(err);
+  if (bg_cli_mkdir_p(dir, err, sizeof err)) return fail(err);
   static const char *tops[] = {"vehicle.bg", "rig.bg"};
   int have_dot = system("command -v dot >/dev/null 2>&1") == 0;
   for (size_t t = 0; t < sizeof tops / sizeof tops[0]; t++) {
@@ -93,14 +93,14 @@ static int cmd_graph(ctba_ctx *ctx, int argc, char **argv) {
       snprintf(base, sizeof base, "%.*s%s%.*s", (int)(strlen(tops[t]) - 3), tops[t], k ? "_" : "",
                k ? (int)strlen(prefixes[k]) - 1 : 0, prefixes[k]);
       snprintf(path, sizeof path, "%s/%s.dot", dir, base);
-      ctba_afile *af;
-      if (ctba_afile_open(&af, path, err, sizeof err)) {
+      bg_afile *af;
+      if (bg_afile_open(&af, path, err, sizeof err)) {
         bg_model_free(&m);
         return fail(err);
       }
-      int rc = bg_model_write_dot_subset(m, ctba_afile_stream(af), prefixes[k]);
-      if (rc || ctba_afile_commit(&af, err, sizeof err)) {
-        ctba_afile_abort(&af);
+      int rc = bg_model_write_dot_subset(m, bg_afile_stream(af), prefixes[k]);
+      if (rc || bg_afile_commit(&af, err, sizeof err)) {
+        bg_afile_abort(&af);
         bg_model_free(&m);
         return fail(rc ? bg_model_errmsg(m) : err);
       }
@@ -154,31 +154,31 @@ static int cmd_static(ctba_ctx *ctx, int argc, char **argv) {
   double W = 0;
   for (int k = 0; k < 4; k++) W += N[k];
   if (ctx->json) {
-    ctba_json *j = ctba_json_new_stream(stdout);
-    ctba_json_begin_object(j);
-    ctba_json_key(j, "tire_load_N");
-    ctba_json_begin_object(j);
+    bg_json *j = bg_json_new_stream(stdout);
+    bg_json_begin_object(j);
+    bg_json_key(j, "tire_load_N");
+    bg_json_begin_object(j);
     for (int k = 0; k < 4; k++) {
-      ctba_json_key(j, corner[k]);
-      ctba_json_number(j, N[k]);
+      bg_json_key(j, corner[k]);
+      bg_json_number(j, N[k]);
     }
-    ctba_json_end_object(j);
-    ctba_json_key(j, "spring_deflection_m");
-    ctba_json_begin_object(j);
+    bg_json_end_object(j);
+    bg_json_key(j, "spring_deflection_m");
+    bg_json_begin_object(j);
     for (int k = 0; k < 4; k++) {
-      ctba_json_key(j, corner[k]);
-      ctba_json_number(j, S[k]);
+      bg_json_key(j, corner[k]);
+      bg_json_number(j, S[k]);
     }
-    ctba_json_end_object(j);
-    ctba_json_key(j, "total_load_N");
-    ctba_json_number(j, W);
-    ctba_json_key(j, "front_axle_share");
-    ctba_json_number(j, (N[0] + N[1]) / W);
-    ctba_json_key(j, "ride_height_change_m");
-    ctba_json_number(j, rh);
-    ctba_json_end_object(j);
-    ctba_json_finish(j);
-    ctba_json_free(&j);
+    bg_json_end_object(j);
+    bg_json_key(j, "total_load_N");
+    bg_json_number(j, W);
+    bg_json_key(j, "front_axle_share");
+    bg_json_number(j, (N[0] + N[1]) / W);
+    bg_json_key(j, "ride_height_change_m");
+    bg_json_number(j, rh);
+    bg_json_end_object(j);
+    bg_json_finish(j);
+    bg_json_free(&j);
   } else {
     printf("static equilibrium under gravity (vehicle at rest)\n");
     printf("  corner   tyre load [N]   spring deflection [mm]\n");

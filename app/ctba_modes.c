@@ -23,7 +23,6 @@
 */
 #include "ctba.h"
 #include "ctba_out.h"
-#include "bg_mem.h"
 
 #include <fnmatch.h>
 #include <math.h>
@@ -305,23 +304,23 @@ static void print_table(FILE *f, double speed_kph, const ctba_mode *md, int nm) 
 }
 
 /* JSON for one mode list (shared with the report through the same field names). */
-static void json_modes(ctba_json *j, const ctba_mode *md, int nm) {
-  ctba_json_begin_array(j);
+static void json_modes(bg_json *j, const ctba_mode *md, int nm) {
+  bg_json_begin_array(j);
   for (int k = 0; k < nm; k++) {
-    ctba_json_begin_object(j);
-    ctba_json_key(j, "name");
-    ctba_json_string(j, md[k].name);
-    ctba_json_key(j, "re");
-    ctba_json_number(j, md[k].re);
-    ctba_json_key(j, "im");
-    ctba_json_number(j, md[k].im);
-    ctba_json_key(j, "freq_hz");
-    ctba_json_number(j, md[k].freq_hz);
-    ctba_json_key(j, "damping_ratio");
-    ctba_json_number(j, md[k].zeta);
-    ctba_json_end_object(j);
+    bg_json_begin_object(j);
+    bg_json_key(j, "name");
+    bg_json_string(j, md[k].name);
+    bg_json_key(j, "re");
+    bg_json_number(j, md[k].re);
+    bg_json_key(j, "im");
+    bg_json_number(j, md[k].im);
+    bg_json_key(j, "freq_hz");
+    bg_json_number(j, md[k].freq_hz);
+    bg_json_key(j, "damping_ratio");
+    bg_json_number(j, md[k].zeta);
+    bg_json_end_object(j);
   }
-  ctba_json_end_array(j);
+  bg_json_end_array(j);
 }
 
 int ctba_cmd_modes(ctba_ctx *ctx, int argc, char **argv) {
@@ -348,20 +347,20 @@ int ctba_cmd_modes(ctba_ctx *ctx, int argc, char **argv) {
   }
   int rc = 0;
   if (ctx->json) {
-    ctba_json *j = ctba_json_new_stream(stdout);
+    bg_json *j = bg_json_new_stream(stdout);
     if (!j) rc = 1;
     else {
-      ctba_json_begin_object(j);
-      ctba_json_key(j, "speed_kph");
-      ctba_json_number(j, speed);
-      ctba_json_key(j, "modes");
+      bg_json_begin_object(j);
+      bg_json_key(j, "speed_kph");
+      bg_json_number(j, speed);
+      bg_json_key(j, "modes");
       json_modes(j, md, nm);
-      ctba_json_end_object(j);
-      if (ctba_json_finish(j)) {
-        fprintf(stderr, "ctba: error: %s\n", ctba_json_errmsg(j));
+      bg_json_end_object(j);
+      if (bg_json_finish(j)) {
+        fprintf(stderr, "ctba: error: %s\n", bg_json_errmsg(j));
         rc = 1;
       }
-      ctba_json_free(&j);
+      bg_json_free(&j);
     }
   } else {
     print_table(stdout, speed, md, nm);

@@ -2,12 +2,16 @@
 ** ctba_out.h -- the output layer of the ctba application: everything a command writes.
 **
 ** A command computes its K&C or handling results into a ctba_table (named columns with units,
-** one double per cell, stored column by column), then hands the table to the writers below:
-** CSV, MATLAB .mat, PNG/SVG plots (a ctba_figure of panels and series), a JSON summary
-** (ctba_json, streaming) and an HTML report (ctba_report) that links them all.  Every file is
-** written through ctba_afile: a temporary file in the destination directory that is renamed
-** over the final name only when it is complete, so an interrupted or failed run never leaves a
-** half-written result under the final name.
+** one double per cell, stored column by column), then hands the table to the writers below,
+** one unit per kind of output:
+**   ctba_table.c     the table and its CSV form
+**   ctba_mat.c       MATLAB .mat files (libmatio)
+**   ctba_plot.c      PNG/SVG figures of panels and series (PLplot)
+**   ctba_html.c      the HTML report page that links them all
+**   ctba_progress.c  a progress bar on a terminal
+** The JSON summary (bg_json), the output files that appear whole or not at all (bg_afile) and
+** folders (bg_cli_mkdir_p) come from the command-line support layer, bg_cli.h, which the `bg`
+** command shares.
 **
 ** Conventions (those of bg.h).  Calls that can fail return an int status: 0 (BG_OK) or a
 ** negative bg_status code (BG_ENOMEM, BG_EIO, BG_EARG, BG_ESTATE, BG_ENAME).  Functions that
@@ -15,7 +19,7 @@
 ** the file is written there (err may be NULL).  Objects are created by *_new (NULL when out of
 ** memory) and destroyed by *_free(&p), which accepts NULL and clears the pointer.  Strings and
 ** arrays passed in are copied unless a comment says otherwise; pointers returned are owned by
-** the object and live until it is changed or freed.  All allocation goes through bg_mem.h.
+** the object and live until it is changed or freed.  All allocation goes through bg_malloc.
 ** None of this is thread-safe (PLplot keeps global state); use it from one thread.
 */
 #ifndef CTBA_OUT_H
@@ -25,27 +29,11 @@
 #include <stdio.h>
 
 #include "bg.h"
+#include "bg_cli.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
-
-/* ---- files ------------------------------------------------------------------------------ */
-
-/* Create dir and any missing parents (mkdir -p, mode 0777 & ~umask).  An existing directory is
-** fine; an existing non-directory is BG_EIO. */
-int ctba_mkdir_p(const char *dir, char *err, size_t errlen);
-
-/* An output file being written: a temporary "DIR/.NAME.XXXXXX" next to the final path.
-** Write to ctba_afile_stream(), then ctba_afile_commit() (flush, sync, rename over path) or
-** ctba_afile_abort() (remove the temporary).  Both free the handle and clear *af; commit removes
-** the temporary itself when it fails.  The final file gets mode 0666 & ~umask. */
-typedef struct ctba_afile ctba_afile;
-
-int ctba_afile_open(ctba_afile **af, const char *path, char *err, size_t errlen);
-FILE *ctba_afile_stream(ctba_afile *af);          /* owned by af: do not fclose it */
-int ctba_afile_commit(ctba_afile **af, char *err, size_t errlen);
-void ctba_afile_abort(ctba_afile **af);           /* accepts NULL or *af == NULL */
 
 /* ---- column tables ------------------------------------------------------------------------ */
 
@@ -68,6 +56,9 @@ const char *ctba_table_unit(const ctba_table *t, size_t col);   /* "" when dimen
 const double *ctba_table_column(const ctba_table *t, size_t col); /* nrows values, or NULL */
 int ctba_table_find(const ctba_table *t, const char *name);     /* column index, -1 if none */
 
+/* A double as %.<prec>g, with NaN, Inf and -Inf spelled out (CSV and HTML cells). */
+void ctba_fmt_double(char *buf, size_t n, double v, int prec);
+
 /* CSV: one header row of "name [unit]" fields ("name" alone when dimensionless; quoted per
 ** RFC 4180 when needed), then one line per row, numbers as %.9g, NaN/Inf as NaN, Inf, -Inf. */
 int ctba_table_print_csv(const ctba_table *t, FILE *out);
@@ -82,42 +73,6 @@ int ctba_table_write_mat(const ctba_table *t, const char *path, char *err, size_
 /* The MATLAB variable name for a column name (as used by ctba_table_write_mat, but without
 ** clash resolution); writes at most outlen bytes including the terminator. */
 void ctba_mat_identifier(const char *name, char *out, size_t outlen);
-
-/* ---- JSON ---------------------------------------------------------------------------------- */
-
-/* A streaming JSON writer that always produces valid, pretty-printed JSON (2-space indent):
-** it tracks nesting and commas, escapes strings (invalid UTF-8 becomes U+FFFD), writes numbers
-** as %.10g and NaN/Inf as null.  A call that would make the document invalid (a key outside an
-** object, a value without a key inside one, a mismatched end, a second top-level value) fails
-** with BG_ESTATE, and so does every call after it; the reason is in ctba_json_errmsg(). */
-typedef struct ctba_json ctba_json;
-
-/* Write into an internal growable buffer (read it with ctba_json_text) ... */
-ctba_json *ctba_json_new(void);
-/* ... or straight to a stream, which stays owned by the caller. */
-ctba_json *ctba_json_new_stream(FILE *out);
-void ctba_json_free(ctba_json **j);
-const char *ctba_json_errmsg(const ctba_json *j);    /* "" if no error */
-
-int ctba_json_begin_object(ctba_json *j);
-int ctba_json_end_object(ctba_json *j);
-int ctba_json_begin_array(ctba_json *j);
-int ctba_json_end_array(ctba_json *j);
-int ctba_json_key(ctba_json *j, const char *key);    /* inside an object, before each value */
-int ctba_json_number(ctba_json *j, double v);
-int ctba_json_integer(ctba_json *j, long long v);
-int ctba_json_string(ctba_json *j, const char *s);   /* NULL writes null */
-int ctba_json_bool(ctba_json *j, int v);
-int ctba_json_null(ctba_json *j);
-/* An array of n numbers, written on one line. */
-int ctba_json_number_array(ctba_json *j, const double *v, size_t n);
-/* Check the document is complete (one top-level value, everything closed) and end it with a
-** newline.  Further calls fail. */
-int ctba_json_finish(ctba_json *j);
-/* The text written so far (buffer writers only; "" for stream writers); owned by j. */
-const char *ctba_json_text(const ctba_json *j, size_t *len);
-/* Finish a buffer writer and write its text to path atomically. */
-int ctba_json_write_file(ctba_json *j, const char *path, char *err, size_t errlen);
 
 /* ---- plots ----------------------------------------------------------------------------------- */
 

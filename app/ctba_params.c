@@ -12,7 +12,6 @@
 ** at the most recent assignment involved, so the message points at what the user changed.
 */
 #include "ctba_params.h"
-#include "bg_mem.h"
 
 #include <ctype.h>
 #include <errno.h>

@@ -17,7 +17,6 @@
 */
 #include "ctba.h"
 #include "ctba_out.h"
-#include "bg_mem.h"
 
 #include <ctype.h>
 #include <fnmatch.h>
@@ -246,23 +245,23 @@ static int write_modes_csv(const report_data *d, const char *dir, char *err, siz
 }
 
 static int write_json(const ctba_ctx *ctx, const report_data *d, const char *dir, char *err, size_t errlen) {
-  ctba_json *j = ctba_json_new();
+  bg_json *j = bg_json_new();
   if (!j) return BG_ENOMEM;
-  ctba_json_begin_object(j);
-  ctba_json_key(j, "kc");
-  ctba_json_begin_object(j);
+  bg_json_begin_object(j);
+  bg_json_key(j, "kc");
+  bg_json_begin_object(j);
   int rc = ctba_kc_write(ctx, d->kc, d->nkc, dir, NULL, j, NULL, err, errlen);
-  ctba_json_end_object(j);
-  ctba_json_key(j, "step_steer");
-  ctba_json_begin_object(j);
+  bg_json_end_object(j);
+  bg_json_key(j, "step_steer");
+  bg_json_begin_object(j);
   if (!rc) rc = ctba_step_write(&d->step, dir, j, err, errlen);
-  ctba_json_end_object(j);
+  bg_json_end_object(j);
   if (rc) {
-    ctba_json_free(&j);
+    bg_json_free(&j);
     return rc;
   }
-  ctba_json_key(j, "single_track_reference");
-  ctba_json_begin_object(j);
+  bg_json_key(j, "single_track_reference");
+  bg_json_begin_object(j);
   const struct { const char *k; double v; } ref[] = {
       {"wheelbase_m", d->ref.L},          {"K_us_deg_per_g", d->ref.K_us_deg_per_g},
       {"characteristic_speed_kph", d->ref.v_char_kph}, {"yaw_rate_gain_per_s", d->ref.r_gain},
@@ -272,42 +271,42 @@ static int write_json(const ctba_ctx *ctx, const report_data *d, const char *dir
       {"yaw_overshoot_pct", d->ref.overshoot_pct},
   };
   for (size_t i = 0; i < sizeof ref / sizeof ref[0]; i++) {
-    ctba_json_key(j, ref[i].k);
-    ctba_json_number(j, ref[i].v);
+    bg_json_key(j, ref[i].k);
+    bg_json_number(j, ref[i].v);
   }
-  ctba_json_end_object(j);
-  ctba_json_key(j, "modes");
-  ctba_json_begin_array(j);
+  bg_json_end_object(j);
+  bg_json_key(j, "modes");
+  bg_json_begin_array(j);
   for (int k = 0; k < d->nmodes; k++) {
     const ctba_mode *md = &d->modes[k];
-    ctba_json_begin_object(j);
-    ctba_json_key(j, "name");
-    ctba_json_string(j, md->name);
-    ctba_json_key(j, "re");
-    ctba_json_number(j, md->re);
-    ctba_json_key(j, "im");
-    ctba_json_number(j, md->im);
-    ctba_json_key(j, "freq_hz");
-    ctba_json_number(j, md->freq_hz);
-    ctba_json_key(j, "damping_ratio");
-    ctba_json_number(j, md->zeta);
-    ctba_json_end_object(j);
+    bg_json_begin_object(j);
+    bg_json_key(j, "name");
+    bg_json_string(j, md->name);
+    bg_json_key(j, "re");
+    bg_json_number(j, md->re);
+    bg_json_key(j, "im");
+    bg_json_number(j, md->im);
+    bg_json_key(j, "freq_hz");
+    bg_json_number(j, md->freq_hz);
+    bg_json_key(j, "damping_ratio");
+    bg_json_number(j, md->zeta);
+    bg_json_end_object(j);
   }
-  ctba_json_end_array(j);
-  ctba_json_key(j, "params");
-  ctba_json_begin_object(j);
+  bg_json_end_array(j);
+  bg_json_key(j, "params");
+  bg_json_begin_object(j);
   int pos = 0;
   ctba_param_item it;
   while (ctba_params_next(ctx->params, &pos, &it)) {
     if (!it.set) continue;
-    ctba_json_key(j, it.name);
-    ctba_json_number(j, it.value);
+    bg_json_key(j, it.name);
+    bg_json_number(j, it.value);
   }
-  ctba_json_end_object(j);
-  ctba_json_end_object(j);
-  rc = ctba_json_write_file(j, path_in(dir, "report.json"), err, errlen);
-  if (rc && err && !err[0]) snprintf(err, errlen, "report.json: %s", ctba_json_errmsg(j));
-  ctba_json_free(&j);
+  bg_json_end_object(j);
+  bg_json_end_object(j);
+  rc = bg_json_write_file(j, path_in(dir, "report.json"), err, errlen);
+  if (rc && err && !err[0]) snprintf(err, errlen, "report.json: %s", bg_json_errmsg(j));
+  bg_json_free(&j);
   return rc;
 }
 
@@ -623,7 +622,7 @@ int ctba_cmd_report(ctba_ctx *ctx, int argc, char **argv) {
     data_free(&d);
     return 1;
   }
-  rc = ctba_mkdir_p(dir, err, sizeof err);
+  rc = bg_cli_mkdir_p(dir, err, sizeof err);
   for (int t = 0; t < d.nkc && !rc; t++) rc = write_kc_mat(&d.kc[t], dir, err, sizeof err);
   if (!rc) rc = write_modes_csv(&d, dir, err, sizeof err);
   if (!rc) rc = write_json(ctx, &d, dir, err, sizeof err);

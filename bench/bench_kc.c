@@ -67,13 +67,13 @@ int main(int argc, char **argv) {
   printf("  compile rig + static   %8.2f ms\n", mb);
   printf("  five tests             %8.2f ms   (%.1f us per solve)\n", mt, 1e3 * mt / nsolves);
   if (verbose) {
-    ctba_json *j = ctba_json_new_stream(stdout);
-    ctba_json_begin_object(j);
+    bg_json *j = bg_json_new_stream(stdout);
+    bg_json_begin_object(j);
     if (ctba_kc_write(&ctx, res, CTBA_KC_NTESTS, NULL, NULL, j, NULL, err, sizeof err))
       fprintf(stderr, "bench_kc: %s\n", err);
-    ctba_json_end_object(j);
-    ctba_json_finish(j);
-    ctba_json_free(&j);
+    bg_json_end_object(j);
+    bg_json_finish(j);
+    bg_json_free(&j);
     for (int t = 0; t < CTBA_KC_NTESTS; t++) ctba_kc_result_free(&res[t]);
   }
   free(t_all);

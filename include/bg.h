@@ -28,7 +28,13 @@
 extern "C" {
 #endif
 
+/* Every public function is marked BG_API; everything else in the library is compiled hidden
+** (-fvisibility=hidden), and the build checks that nothing else is exported. */
+#if defined(__GNUC__)
+#define BG_API extern __attribute__((visibility("default")))
+#else
 #define BG_API extern
+#endif
 
 /* Status codes: name, value, message. */
 #define BG_STATUS_LIST(X)                                           \
@@ -85,11 +91,13 @@ BG_API const char *bg_model_state_name(const bg_model *m, int i);   /* "p_mass",
 BG_API int bg_model_state_index(const bg_model *m, const char *name);  /* -1 if absent */
 BG_API int bg_model_nparams(const bg_model *m);
 BG_API const char *bg_model_param_name(const bg_model *m, int i);
+BG_API const char *bg_model_param_unit(const bg_model *m, int i);   /* as declared, "" if none */
 BG_API int bg_model_param_index(const bg_model *m, const char *name);
 BG_API double bg_model_param_value(const bg_model *m, int i);
 BG_API int bg_model_set_param(bg_model *m, int i, double value);   /* dependents recomputed */
 BG_API int bg_model_ninputs(const bg_model *m);
 BG_API const char *bg_model_input_name(const bg_model *m, int i);
+BG_API const char *bg_model_input_unit(const bg_model *m, int i);   /* as declared, "" if none */
 BG_API int bg_model_input_index(const bg_model *m, const char *name);
 /* Replace input i's expression by a constant, or by a function of time (fn NULL: back to the
 ** model's own expression).  fn is called with the model's user pointer. */
@@ -146,6 +154,10 @@ BG_API int bg_model_equilibrium(bg_model *m, double t, double *x);
 ** vr (n x n, LAPACK's real packing of complex pairs) may be NULL. */
 BG_API int bg_model_modes(bg_model *m, double t, const double *x, double *re, double *im,
                           double *vr);
+/* Natural frequency (Hz) and damping ratio of the eigenvalue re + i im:
+** omega_n = |lambda|, zeta = -re / |lambda|; a real eigenvalue has frequency 0 and zeta = +-1
+** (sign of -re); lambda = 0 gives frequency 0 and zeta 0. */
+BG_API void bg_mode_info(double re, double im, double *freq_hz, double *zeta);
 
 /* ---- printing -------------------------------------------------------------------------- */
 
@@ -166,6 +178,22 @@ BG_API int bg_model_write_dot_subset(const bg_model *m, FILE *out, const char *p
 BG_API int bg_model_emit_c(const bg_model *m, FILE *out);
 /* Listing of the compiled right-hand-side tape. */
 BG_API int bg_model_explain(const bg_model *m, FILE *out);
+
+/* ---- memory -------------------------------------------------------------------------- */
+
+/* The engine's allocator, which programs built on it may share so that one failure hook reaches
+** every allocation: malloc, calloc, realloc and free of the C library, counted.  bg_free accepts
+** NULL; bg_strdup's copy is freed with bg_free. */
+BG_API void *bg_malloc(size_t n);
+BG_API void *bg_calloc(size_t count, size_t size);
+BG_API void *bg_realloc(void *p, size_t n);
+BG_API void bg_free(void *p);
+BG_API char *bg_strdup(const char *s);
+BG_API char *bg_strndup(const char *s, size_t n);
+/* Test hook: fail the allocation that comes n allocations from now (n = 1: the next one) and
+** every one after it; n = 0 turns failure off.  Returns the number of allocations made since
+** the last call (to size an out-of-memory loop). */
+BG_API long bg_mem_fail_after(long n);
 
 /* ---- units ----------------------------------------------------------------------------- */
 

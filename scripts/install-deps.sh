@@ -1,7 +1,7 @@
 #!/bin/sh
 # Install the Debian packages ctba needs, only those missing. Runs as root (or via sudo).
 set -e
-PKGS="build-essential cmake pkg-config clang libclang-rt-14-dev libsundials-dev liblapacke-dev liblapack-dev libblas-dev libplplot-dev plplot-driver-cairo libmatio-dev libudunits2-dev graphviz libcmocka-dev"
+PKGS="build-essential cmake pkg-config clang libclang-rt-14-dev libsundials-dev liblapacke-dev liblapack-dev libblas-dev libplplot-dev plplot-driver-cairo libmatio-dev libudunits2-dev graphviz libcmocka-dev libjansson-dev help2man"
 missing=""
 for p in $PKGS; do
   dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing="$missing $p"

@@ -1,22 +1,18 @@
 /*
 ** bg_mem.h -- the one allocator of the engine.
 **
-** Every allocation in the engine (and in the ctba application) goes through these calls, so a
-** test can make the N-th allocation fail and check that every public entry point reports
-** BG_ENOMEM cleanly (the out-of-memory loop that SQLite and Lua run).  bg_free accepts NULL.
-** Objects allocated and freed together in large numbers go to an arena (below).
+** Every allocation in the engine (and in the programs built on it) goes through the calls that
+** bg.h declares (bg_malloc ... bg_mem_fail_after), so a test can make the N-th allocation fail
+** and check that every public entry point reports BG_ENOMEM cleanly (the out-of-memory loop
+** that SQLite and Lua run).  Objects allocated and freed together in large numbers go to an
+** arena, declared here for the engine's own stages.
 */
 #ifndef BG_MEM_H
 #define BG_MEM_H
 
 #include <stddef.h>
 
-void *bg_malloc(size_t n);
-void *bg_calloc(size_t count, size_t size);
-void *bg_realloc(void *p, size_t n);
-void bg_free(void *p);
-char *bg_strdup(const char *s);
-char *bg_strndup(const char *s, size_t n);
+#include "bg.h"
 
 /* Arena: a bump allocator for many small objects that die together (the parser's statements
 ** and expression trees).  Blocks come from bg_malloc, so the failure hook reaches them; an
@@ -30,10 +26,5 @@ void *bg_arena_alloc(bg_arena **a, size_t n);
 char *bg_arena_strndup(bg_arena **a, const char *s, size_t n);
 int bg_arena_reserve(bg_arena **a, size_t n);
 void bg_arena_free(bg_arena *a);
-
-/* Test hook: fail the allocation that comes n allocations from now (n = 1: the next one) and
-** every one after it; n = 0 turns failure off.  Returns the number of allocations made since
-** the last call (to size an OOM loop). */
-long bg_mem_fail_after(long n);
 
 #endif

@@ -324,6 +324,7 @@ int bg_model_state_index(const bg_model *m, const char *name) {
 }
 int bg_model_nparams(const bg_model *m) { return m ? m->nparams : 0; }
 const char *bg_model_param_name(const bg_model *m, int i) { return m && i >= 0 && i < m->nparams ? m->params[i].name : NULL; }
+const char *bg_model_param_unit(const bg_model *m, int i) { return m && i >= 0 && i < m->nparams ? m->params[i].unit : NULL; }
 int bg_model_param_index(const bg_model *m, const char *name) {
   for (int i = 0; m && name && i < m->nparams; i++)
     if (strcmp(m->params[i].name, name) == 0) return i;
@@ -371,6 +372,7 @@ int bg_model_set(bg_model *m, const char *name, double value) {
 
 int bg_model_ninputs(const bg_model *m) { return m ? m->ninputs : 0; }
 const char *bg_model_input_name(const bg_model *m, int i) { return m && i >= 0 && i < m->ninputs ? m->inputs[i].name : NULL; }
+const char *bg_model_input_unit(const bg_model *m, int i) { return m && i >= 0 && i < m->ninputs ? m->inputs[i].unit : NULL; }
 int bg_model_input_index(const bg_model *m, const char *name) {
   for (int i = 0; m && name && i < m->ninputs; i++)
     if (strcmp(m->inputs[i].name, name) == 0) return i;

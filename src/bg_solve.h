@@ -83,9 +83,4 @@ int bg_eigen(int n, const double *A, double *re, double *im, double *vr, char *e
 ** numerical rank (rcond 1e-12) when rank is not NULL.  Returns 0, or negative on failure. */
 int bg_linsolve(int n, const double *A, double *b, int *rank, char *err, size_t errlen);
 
-/* Natural frequency (Hz) and damping ratio of the eigenvalue re + i im:
-** omega_n = |lambda|, zeta = -re / |lambda|; a real eigenvalue has frequency 0 and zeta = +-1
-** (sign of -re); lambda = 0 gives frequency 0 and zeta 0. */
-void bg_mode_info(double re, double im, double *freq_hz, double *zeta);
-
 #endif

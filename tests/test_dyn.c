@@ -253,14 +253,14 @@ static void default_step_steer(void **state) {
   /* writers */
   char dir[] = "/tmp/ctba_dyn_XXXXXX";
   assert_non_null(mkdtemp(dir));
-  ctba_json *j = ctba_json_new();
-  ctba_json_begin_object(j);
+  bg_json *j = bg_json_new();
+  bg_json_begin_object(j);
   assert_int_equal(ctba_step_write(&r, dir, j, err, sizeof err), 0);
-  ctba_json_end_object(j);
-  assert_int_equal(ctba_json_finish(j), 0);
-  const char *txt = ctba_json_text(j, NULL);
+  bg_json_end_object(j);
+  assert_int_equal(bg_json_finish(j), 0);
+  const char *txt = bg_json_text(j, NULL);
   for (size_t k = 0; k < 9; k++) assert_non_null(strstr(txt, keys[k]));
-  ctba_json_free(&j);
+  bg_json_free(&j);
   static const char *const files[] = {"step_steer.csv", "step_steer.mat", "step_steer.png", "step_steer.svg",
                                       "step_steer_tyres.png"};
   for (size_t k = 0; k < 5; k++) {

@@ -467,21 +467,21 @@ static void test_write_and_compare(void **state) {
   run_all(&ctx, 20, 1.0, res);
   char dir[300], path[400], err[1024];
   snprintf(dir, sizeof dir, "%s/out", tmpdir);
-  ctba_json *j = ctba_json_new();
-  ctba_json_begin_object(j);
+  bg_json *j = bg_json_new();
+  bg_json_begin_object(j);
   int rc = ctba_kc_write(&ctx, res, CTBA_KC_NTESTS, dir, SOURCE_DIR "/examples/spmd_measured.csv",
                          j, NULL, err, sizeof err);
   if (rc) fprintf(stderr, "%s\n", err);
   assert_int_equal(rc, 0);
-  ctba_json_end_object(j);
-  assert_int_equal(ctba_json_finish(j), 0);
-  const char *txt = ctba_json_text(j, NULL);
+  bg_json_end_object(j);
+  assert_int_equal(bg_json_finish(j), 0);
+  const char *txt = bg_json_text(j, NULL);
   assert_non_null(strstr(txt, "\"wheel_rate_N_per_mm\""));
   assert_non_null(strstr(txt, "\"brake_left\": {\n    \"longitudinal_stiffness_N_per_mm\""));
   assert_non_null(strstr(txt, "\"compliance_steer_deg_per_kN\": {\n      \"left\""));
   assert_non_null(strstr(txt, "\"comparison\""));
   assert_non_null(strstr(txt, "\"sign_agree\""));
-  ctba_json_free(&j);
+  bg_json_free(&j);
   static const char *files[] = {"kc_bump.csv", "kc_roll.png", "kc_lateral.svg",
                                 "kc_brake_left.csv", "kc_brake_right.png", "kc.json",
                                 "kc_comparison.csv"};

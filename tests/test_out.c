@@ -177,7 +177,7 @@ static void test_table_grows(void **state) {
 static void test_no_partial_file(void **state) {
   ctba_table *t = small_table();
   char err[256] = "";
-  ctba_afile *af = NULL;
+  bg_afile *af = NULL;
   (void)state;
 
   /* parent directory missing */
@@ -204,32 +204,32 @@ static void test_no_partial_file(void **state) {
   assert_false(exists(tpath("missing/out.mat")));
   {
     ctba_report *r = ctba_report_new("x");
-    ctba_json *j = ctba_json_new();
+    bg_json *j = bg_json_new();
     ctba_figure *f = ctba_figure_new(1, 1, NULL);
     assert_int_equal(ctba_report_write(r, tpath("missing/r.html"), err, sizeof err), BG_EIO);
-    assert_int_equal(ctba_json_null(j), 0);
-    assert_int_equal(ctba_json_write_file(j, tpath("missing/j.json"), err, sizeof err), BG_EIO);
+    assert_int_equal(bg_json_null(j), 0);
+    assert_int_equal(bg_json_write_file(j, tpath("missing/j.json"), err, sizeof err), BG_EIO);
     assert_int_equal(ctba_figure_write(f, tpath("missing/p.png"), err, sizeof err), BG_EIO);
     assert_false(exists(tpath("missing")));
     ctba_report_free(&r);
-    ctba_json_free(&j);
+    bg_json_free(&j);
     ctba_figure_free(&f);
   }
 
   /* an aborted file leaves nothing, a committed one appears only at commit */
-  assert_int_equal(ctba_afile_open(&af, tpath("aborted.txt"), err, sizeof err), 0);
-  fputs("half", ctba_afile_stream(af));
+  assert_int_equal(bg_afile_open(&af, tpath("aborted.txt"), err, sizeof err), 0);
+  fputs("half", bg_afile_stream(af));
   assert_false(exists(tpath("aborted.txt")));
-  ctba_afile_abort(&af);
+  bg_afile_abort(&af);
   assert_null(af);
   assert_false(exists(tpath("aborted.txt")));
   assert_int_equal(count_prefix(tmpdir, ".aborted.txt."), 0);
-  ctba_afile_abort(&af);
+  bg_afile_abort(&af);
 
-  assert_int_equal(ctba_afile_open(&af, tpath("done.txt"), err, sizeof err), 0);
-  fputs("whole\n", ctba_afile_stream(af));
+  assert_int_equal(bg_afile_open(&af, tpath("done.txt"), err, sizeof err), 0);
+  fputs("whole\n", bg_afile_stream(af));
   assert_false(exists(tpath("done.txt")));
-  assert_int_equal(ctba_afile_commit(&af, err, sizeof err), 0);
+  assert_int_equal(bg_afile_commit(&af, err, sizeof err), 0);
   assert_true(exists(tpath("done.txt")));
   assert_int_equal(count_prefix(tmpdir, ".done.txt."), 0);
   ctba_table_free(&t);
@@ -239,18 +239,18 @@ static void test_mkdir_p(void **state) {
   char err[256] = "";
   struct stat st;
   (void)state;
-  assert_int_equal(ctba_mkdir_p(tpath("a/b//c/"), err, sizeof err), 0);
+  assert_int_equal(bg_cli_mkdir_p(tpath("a/b//c/"), err, sizeof err), 0);
   assert_int_equal(stat(tpath("a/b/c"), &st), 0);
   assert_true(S_ISDIR(st.st_mode));
-  assert_int_equal(ctba_mkdir_p(tpath("a/b/c"), err, sizeof err), 0);   /* exists: fine */
+  assert_int_equal(bg_cli_mkdir_p(tpath("a/b/c"), err, sizeof err), 0);   /* exists: fine */
   assert_int_equal(ctba_table_write_csv(NULL, tpath("a/x"), err, sizeof err), BG_EARG);
   {
     FILE *f = fopen(tpath("a/file"), "w");
     fclose(f);
   }
-  assert_int_equal(ctba_mkdir_p(tpath("a/file/d"), err, sizeof err), BG_EIO);
+  assert_int_equal(bg_cli_mkdir_p(tpath("a/file/d"), err, sizeof err), BG_EIO);
   assert_non_null(strstr(err, "a/file"));
-  assert_int_equal(ctba_mkdir_p("", err, sizeof err), BG_EARG);
+  assert_int_equal(bg_cli_mkdir_p("", err, sizeof err), BG_EARG);
 }
 
 /* ---- MAT ----------------------------------------------------------------------------------- */
@@ -348,26 +348,26 @@ static int python_json_ok(const char *path) {
 }
 
 static void test_json_exact(void **state) {
-  ctba_json *j = ctba_json_new();
+  bg_json *j = bg_json_new();
   const char *text;
   (void)state;
-  assert_int_equal(ctba_json_begin_object(j), 0);
-  assert_int_equal(ctba_json_key(j, "name"), 0);
-  assert_int_equal(ctba_json_string(j, "a\"b\\c\n\x01"), 0);
-  assert_int_equal(ctba_json_key(j, "v"), 0);
-  assert_int_equal(ctba_json_begin_array(j), 0);
-  assert_int_equal(ctba_json_number(j, 1.5), 0);
-  assert_int_equal(ctba_json_number(j, NAN), 0);
-  assert_int_equal(ctba_json_begin_object(j), 0);
-  assert_int_equal(ctba_json_end_object(j), 0);
-  assert_int_equal(ctba_json_end_array(j), 0);
-  assert_int_equal(ctba_json_key(j, "n"), 0);
-  assert_int_equal(ctba_json_number_array(j, (const double[]){1, -INFINITY, 1e-12}, 3), 0);
-  assert_int_equal(ctba_json_key(j, "ok"), 0);
-  assert_int_equal(ctba_json_bool(j, 1), 0);
-  assert_int_equal(ctba_json_end_object(j), 0);
-  assert_int_equal(ctba_json_finish(j), 0);
-  text = ctba_json_text(j, NULL);
+  assert_int_equal(bg_json_begin_object(j), 0);
+  assert_int_equal(bg_json_key(j, "name"), 0);
+  assert_int_equal(bg_json_string(j, "a\"b\\c\n\x01"), 0);
+  assert_int_equal(bg_json_key(j, "v"), 0);
+  assert_int_equal(bg_json_begin_array(j), 0);
+  assert_int_equal(bg_json_number(j, 1.5), 0);
+  assert_int_equal(bg_json_number(j, NAN), 0);
+  assert_int_equal(bg_json_begin_object(j), 0);
+  assert_int_equal(bg_json_end_object(j), 0);
+  assert_int_equal(bg_json_end_array(j), 0);
+  assert_int_equal(bg_json_key(j, "n"), 0);
+  assert_int_equal(bg_json_number_array(j, (const double[]){1, -INFINITY, 1e-12}, 3), 0);
+  assert_int_equal(bg_json_key(j, "ok"), 0);
+  assert_int_equal(bg_json_bool(j, 1), 0);
+  assert_int_equal(bg_json_end_object(j), 0);
+  assert_int_equal(bg_json_finish(j), 0);
+  text = bg_json_text(j, NULL);
   assert_string_equal(text, "{\n"
                             "  \"name\": \"a\\\"b\\\\c\\n\\u0001\",\n"
                             "  \"v\": [\n"
@@ -375,103 +375,107 @@ static void test_json_exact(void **state) {
                             "    null,\n"
                             "    {}\n"
                             "  ],\n"
-                            "  \"n\": [1, null, 1e-12],\n"
+                            "  \"n\": [\n"
+                            "    1,\n"
+                            "    null,\n"
+                            "    9.9999999999999998e-13\n"   /* 17 digits: reads back as 1e-12 */
+                            "  ],\n"
                             "  \"ok\": true\n"
                             "}\n");
-  assert_int_equal(ctba_json_null(j), BG_ESTATE);   /* after finish */
-  ctba_json_free(&j);
+  assert_int_equal(bg_json_null(j), BG_ESTATE);   /* after finish */
+  bg_json_free(&j);
   assert_null(j);
 }
 
 static void test_json_valid(void **state) {
-  ctba_json *j = ctba_json_new();
+  bg_json *j = bg_json_new();
   char err[256] = "";
   int i;
   (void)state;
-  ctba_json_begin_object(j);
-  ctba_json_key(j, "quote\"key\\");
-  ctba_json_string(j, "tab\there, newline\nthere, </script>, deg \xc2\xb0, bad \xff\xfe, "
+  bg_json_begin_object(j);
+  bg_json_key(j, "quote\"key\\");
+  bg_json_string(j, "tab\there, newline\nthere, </script>, deg \xc2\xb0, bad \xff\xfe, "
                       "cut \xe2\x82, bell \a, del \x7f");
-  ctba_json_key(j, "nan");
-  ctba_json_number(j, NAN);
-  ctba_json_key(j, "inf");
-  ctba_json_number(j, -INFINITY);
-  ctba_json_key(j, "tiny");
-  ctba_json_number(j, 1e-300);
-  ctba_json_key(j, "big");
-  ctba_json_integer(j, -9007199254740993LL);
-  ctba_json_key(j, "none");
-  ctba_json_string(j, NULL);
-  ctba_json_key(j, "deep");
-  for (i = 0; i < 40; i++) ctba_json_begin_array(j);
-  ctba_json_begin_object(j);
-  ctba_json_end_object(j);
-  for (i = 0; i < 40; i++) ctba_json_end_array(j);
-  ctba_json_key(j, "empty");
-  ctba_json_number_array(j, NULL, 0);
-  assert_int_equal(ctba_json_end_object(j), 0);
-  assert_int_equal(ctba_json_write_file(j, tpath("summary.json"), err, sizeof err), 0);
+  bg_json_key(j, "nan");
+  bg_json_number(j, NAN);
+  bg_json_key(j, "inf");
+  bg_json_number(j, -INFINITY);
+  bg_json_key(j, "tiny");
+  bg_json_number(j, 1e-300);
+  bg_json_key(j, "big");
+  bg_json_integer(j, -9007199254740993LL);
+  bg_json_key(j, "none");
+  bg_json_string(j, NULL);
+  bg_json_key(j, "deep");
+  for (i = 0; i < 40; i++) bg_json_begin_array(j);
+  bg_json_begin_object(j);
+  bg_json_end_object(j);
+  for (i = 0; i < 40; i++) bg_json_end_array(j);
+  bg_json_key(j, "empty");
+  bg_json_number_array(j, NULL, 0);
+  assert_int_equal(bg_json_end_object(j), 0);
+  assert_int_equal(bg_json_write_file(j, tpath("summary.json"), err, sizeof err), 0);
   assert_true(python_json_ok(tpath("summary.json")));
-  ctba_json_free(&j);
+  bg_json_free(&j);
 
   /* a stream writer produces the same kind of document */
   {
     FILE *f = fopen(tpath("stream.json"), "w");
-    j = ctba_json_new_stream(f);
-    ctba_json_begin_array(j);
-    ctba_json_number(j, 3.0);
-    ctba_json_string(j, "x");
-    ctba_json_end_array(j);
-    assert_int_equal(ctba_json_finish(j), 0);
-    assert_string_equal(ctba_json_text(j, NULL), "");
-    ctba_json_free(&j);
+    j = bg_json_new_stream(f);
+    bg_json_begin_array(j);
+    bg_json_number(j, 3.0);
+    bg_json_string(j, "x");
+    bg_json_end_array(j);
+    assert_int_equal(bg_json_finish(j), 0);
+    assert_string_equal(bg_json_text(j, NULL), "");
+    bg_json_free(&j);
     fclose(f);
     assert_true(python_json_ok(tpath("stream.json")));
   }
 }
 
 static void test_json_misuse(void **state) {
-  ctba_json *j;
+  bg_json *j;
   char err[256] = "";
   (void)state;
-  j = ctba_json_new();
-  assert_int_equal(ctba_json_key(j, "k"), BG_ESTATE);          /* key outside an object */
-  assert_non_null(strstr(ctba_json_errmsg(j), "key"));
-  assert_int_equal(ctba_json_begin_object(j), BG_ESTATE);      /* sticky */
-  ctba_json_free(&j);
+  j = bg_json_new();
+  assert_int_equal(bg_json_key(j, "k"), BG_ESTATE);          /* key outside an object */
+  assert_non_null(strstr(bg_json_errmsg(j), "key"));
+  assert_int_equal(bg_json_begin_object(j), BG_ESTATE);      /* sticky */
+  bg_json_free(&j);
 
-  j = ctba_json_new();
-  ctba_json_begin_object(j);
-  assert_int_equal(ctba_json_number(j, 1), BG_ESTATE);         /* value without key */
-  ctba_json_free(&j);
+  j = bg_json_new();
+  bg_json_begin_object(j);
+  assert_int_equal(bg_json_number(j, 1), BG_ESTATE);         /* value without key */
+  bg_json_free(&j);
 
-  j = ctba_json_new();
-  ctba_json_begin_array(j);
-  assert_int_equal(ctba_json_end_object(j), BG_ESTATE);        /* mismatched end */
-  ctba_json_free(&j);
+  j = bg_json_new();
+  bg_json_begin_array(j);
+  assert_int_equal(bg_json_end_object(j), BG_ESTATE);        /* mismatched end */
+  bg_json_free(&j);
 
-  j = ctba_json_new();
-  ctba_json_begin_object(j);
-  ctba_json_key(j, "k");
-  assert_int_equal(ctba_json_end_object(j), BG_ESTATE);        /* key without value */
-  ctba_json_free(&j);
+  j = bg_json_new();
+  bg_json_begin_object(j);
+  bg_json_key(j, "k");
+  assert_int_equal(bg_json_end_object(j), BG_ESTATE);        /* key without value */
+  bg_json_free(&j);
 
-  j = ctba_json_new();
-  ctba_json_number(j, 1);
-  assert_int_equal(ctba_json_number(j, 2), BG_ESTATE);         /* second top-level value */
-  ctba_json_free(&j);
+  j = bg_json_new();
+  bg_json_number(j, 1);
+  assert_int_equal(bg_json_number(j, 2), BG_ESTATE);         /* second top-level value */
+  bg_json_free(&j);
 
-  j = ctba_json_new();
-  ctba_json_begin_array(j);
-  assert_int_equal(ctba_json_finish(j), BG_ESTATE);            /* unclosed */
-  assert_int_equal(ctba_json_write_file(j, tpath("bad.json"), err, sizeof err), BG_ESTATE);
+  j = bg_json_new();
+  bg_json_begin_array(j);
+  assert_int_equal(bg_json_finish(j), BG_ESTATE);            /* unclosed */
+  assert_int_equal(bg_json_write_file(j, tpath("bad.json"), err, sizeof err), BG_ESTATE);
   assert_true(err[0] != 0);
   assert_false(exists(tpath("bad.json")));
-  ctba_json_free(&j);
+  bg_json_free(&j);
 
-  j = ctba_json_new();
-  assert_int_equal(ctba_json_finish(j), BG_ESTATE);            /* empty document */
-  ctba_json_free(&j);
+  j = bg_json_new();
+  assert_int_equal(bg_json_finish(j), BG_ESTATE);            /* empty document */
+  bg_json_free(&j);
 }
 
 /* ---- plots ----------------------------------------------------------------------------------- */
@@ -635,7 +639,7 @@ static void test_progress(void **state) {
 
 static int oom_round(void) {
   ctba_table *t = NULL;
-  ctba_json *j = NULL;
+  bg_json *j = NULL;
   ctba_report *r = NULL;
   ctba_figure *f = NULL;
   double row[2] = {1.0, 2.0};
@@ -649,17 +653,17 @@ static int oom_round(void) {
   if ((rc = ctba_table_write_csv(t, tpath("oom.csv"), err, sizeof err))) goto out;
   if ((rc = ctba_table_write_mat(t, tpath("oom.mat"), err, sizeof err))) goto out;
   rc = BG_ENOMEM;
-  if (!(j = ctba_json_new())) goto out;
-  ctba_json_begin_object(j);
+  if (!(j = bg_json_new())) goto out;
+  bg_json_begin_object(j);
   for (i = 0; i < 30; i++) {
-    ctba_json_key(j, "s");
-    ctba_json_string(j, "a fairly long string to make the buffer grow a few times over");
-    ctba_json_key(j, "k");
-    ctba_json_begin_object(j);
+    bg_json_key(j, "s");
+    bg_json_string(j, "a fairly long string to make the buffer grow a few times over");
+    bg_json_key(j, "k");
+    bg_json_begin_object(j);
   }
-  for (i = 0; i < 30; i++) ctba_json_end_object(j);
-  ctba_json_end_object(j);
-  if ((rc = ctba_json_write_file(j, tpath("oom.json"), err, sizeof err))) goto out;
+  for (i = 0; i < 30; i++) bg_json_end_object(j);
+  bg_json_end_object(j);
+  if ((rc = bg_json_write_file(j, tpath("oom.json"), err, sizeof err))) goto out;
   rc = BG_ENOMEM;
   if (!(r = ctba_report_new("oom"))) goto out;
   ctba_report_section(r, "s");
@@ -673,7 +677,7 @@ static int oom_round(void) {
   rc = BG_OK;
 out:
   ctba_table_free(&t);
-  ctba_json_free(&j);
+  bg_json_free(&j);
   ctba_report_free(&r);
   ctba_figure_free(&f);
   return rc;
