@@ -558,149 +558,112 @@ static int meas_push(meas_set *s, const double *row) {
   return 0;
 }
 
-/* Split one CSV line into at most maxc cells (no quoting: the format has none); cell k is
-** [beg[k], end[k]) trimmed of blanks.  Returns the number of cells. */
-static int split_cells(const char *line, int maxc, const char **beg, const char **end) {
-  int k = 0;
-  const char *p = line;
-  for (;;) {
-    const char *e = p;
-    while (*e && *e != ',') e++;
-    if (k < maxc) {
-      const char *b = p, *q = e;
-      while (b < q && isspace((unsigned char)*b)) b++;
-      while (q > b && isspace((unsigned char)q[-1])) q--;
-      beg[k] = b;
-      end[k] = q;
-    }
-    k++;
-    if (!*e) break;
-    p = e + 1;
+#define MEAS_HEADER "test,input,toe_l_deg,toe_r_deg,camber_l_deg,camber_r_deg"
+
+/* The header line: the six column names in order. */
+static int meas_header(const char *path, int ln, const char *line, const char **beg, const char **end, int nc,
+                       char *err, size_t errlen) {
+  for (int k = 0; k < NMEAS_COLS && k < nc; k++) {
+    size_t l = (size_t)(end[k] - beg[k]);
+    if (l != strlen(meas_cols[k]) || strncmp(beg[k], meas_cols[k], l))
+      return bg_cli_err_at(err, errlen, BG_ESYNTAX, path, ln, (int)(beg[k] - line) + 1,
+                           "header column %d is '%.*s', expected '%s' (header: %s)", k + 1, (int)l, beg[k],
+                           meas_cols[k], MEAS_HEADER);
   }
-  return k;
+  if (nc != NMEAS_COLS)
+    return bg_cli_err_at(err, errlen, BG_ESYNTAX, path, ln,
+                         nc > NMEAS_COLS ? (int)(beg[NMEAS_COLS] - line) + 1 : (int)strlen(line) + 1,
+                         "the header has %d columns, expected %d (%s)", nc, NMEAS_COLS, MEAS_HEADER);
+  return 0;
 }
 
-/* Read and check a measured-data file against the simulated results (docs/kc.md). */
-static int meas_read(const char *path, const ctba_kc_result *res, int nres, kc_measured *m,
-                     char *err, size_t errlen) {
-  memset(m, 0, sizeof *m);
-  FILE *f = fopen(path, "r");
-  if (!f) {
-    snprintf(err, errlen, "%s: error: cannot open the measured-data file: %s", path, strerror(errno));
-    return BG_EIO;
+/* One data row: a test name, then input and four values (empty: not measured), the input within
+** the simulated range of that test (tests not run are only syntax-checked). */
+static int meas_row(const char *path, int ln, const char *line, const char **beg, const char **end, int nc,
+                    const ctba_kc_result *res, int nres, kc_measured *m, char *err, size_t errlen) {
+#define MERR(col, ...) return bg_cli_err_at(err, errlen, BG_ESYNTAX, path, ln, (int)(col), __VA_ARGS__)
+  if (nc != NMEAS_COLS)
+    MERR(nc > NMEAS_COLS ? beg[NMEAS_COLS] - line + 1 : (long)strlen(line) + 1, "%d columns, expected %d (%s)", nc,
+         NMEAS_COLS, MEAS_HEADER);
+  char name[64];
+  size_t l = (size_t)(end[0] - beg[0]);
+  snprintf(name, sizeof name, "%.*s", (int)(l < 63 ? l : 63), beg[0]);
+  int t = l < 63 ? kc_test_lookup(name) : -1;
+  if (t < 0)
+    MERR(beg[0] - line + 1, "unknown test '%.*s' (expected bump, roll, lateral, brake-left or brake-right)", (int)l,
+         beg[0]);
+  double row[5];
+  for (int k = 1; k < NMEAS_COLS; k++) {
+    char cell[128];
+    size_t cl = (size_t)(end[k] - beg[k]);
+    if (cl == 0) {
+      if (k == 1) MERR(beg[k] - line + 1, "column 'input' is empty");
+      row[k - 1] = NAN;
+      continue;
+    }
+    if (cl >= sizeof cell) MERR(beg[k] - line + 1, "column '%s': the cell is too long to be a number", meas_cols[k]);
+    memcpy(cell, beg[k], cl);
+    cell[cl] = 0;
+    char *ep;
+    errno = 0;
+    double v = strtod(cell, &ep);
+    if (ep == cell || *ep || !isfinite(v) || errno == ERANGE || strpbrk(cell, "xX"))   /* decimal only */
+      MERR(beg[k] - line + 1, "column '%s': '%s' is not a finite number", meas_cols[k], cell);
+    row[k - 1] = v;
   }
-  char line[4096];
-  int lineno = 0, have_header = 0, rc = 0;
-  const char *beg[NMEAS_COLS + 1], *end[NMEAS_COLS + 1];
-#define MERR(col, ...)                                                                     \
-  do {                                                                                     \
-    int off_ = snprintf(err, errlen, "%s:%d:%d: error: ", path, lineno, (int)(col));       \
-    if (off_ >= 0 && (size_t)off_ < errlen) snprintf(err + off_, errlen - (size_t)off_, __VA_ARGS__); \
-    rc = BG_ESYNTAX;                                                                       \
-    goto done;                                                                             \
-  } while (0)
-  while (fgets(line, sizeof line, f)) {
-    lineno++;
-    size_t len = strlen(line);
-    if (len == sizeof line - 1 && line[len - 1] != '\n' && !feof(f))
-      MERR(1, "line longer than %d characters", (int)sizeof line - 2);
-    while (len && (line[len - 1] == '\n' || line[len - 1] == '\r')) line[--len] = 0;
+  if (!(isfinite(row[1]) || isfinite(row[2]) || isfinite(row[3]) || isfinite(row[4])))
+    MERR(beg[2] - line + 1, "the row has an input but no measured value");
+  for (int i = 0; i < nres; i++) {
+    if (res[i].test != (ctba_kc_test)t || !res[i].curves) continue;
+    const double *x = ctba_table_column(res[i].curves, COL_X);
+    size_t n = ctba_table_nrows(res[i].curves);
+    double lo = INFINITY, hi = -INFINITY;
+    for (size_t j = 0; j < n; j++) lo = fmin(lo, x[j]), hi = fmax(hi, x[j]);
+    double tol = 1e-6 * (hi - lo);
+    if (!(row[0] >= lo - tol && row[0] <= hi + tol))
+      MERR(beg[1] - line + 1, "input %g %s is outside the simulated %s range [%g, %g] %s", row[0], kc_specs[t].xunit,
+           kc_specs[t].name, lo, hi, kc_specs[t].xunit);
+  }
+#undef MERR
+  if (!m->t[t].n) m->t[t].first_line = ln;
+  return meas_push(&m->t[t], row) ? bg_cli_err(err, errlen, BG_ENOMEM, "out of memory") : 0;
+}
+
+/* Read and check a measured-data file against the simulated results (docs/kc.md): lines of any
+** length, '#' comment lines, a header, then rows; every test given needs two distinct inputs. */
+static int meas_read(const char *path, const ctba_kc_result *res, int nres, kc_measured *m, char *err,
+                     size_t errlen) {
+  memset(m, 0, sizeof *m);
+  bg_lines *lr;
+  if (bg_lines_open(&lr, path, NULL, 0))
+    return errno == ENOMEM ? bg_cli_err(err, errlen, BG_ENOMEM, "out of memory")
+                           : bg_cli_err(err, errlen, BG_EIO, "%s: error: cannot open the measured-data file: %s", path,
+                                        strerror(errno));
+  const char *line, *beg[NMEAS_COLS + 1], *end[NMEAS_COLS + 1];
+  int have_header = 0, rc = 0, got;
+  while (!rc && (got = bg_lines_next(lr, &line, NULL, err, errlen)) > 0) {
     const char *p = line;
     while (isspace((unsigned char)*p)) p++;
     if (!*p || *p == '#') continue;
-    int nc = split_cells(line, NMEAS_COLS + 1, beg, end);
-    if (!have_header) {
-      for (int k = 0; k < NMEAS_COLS && k < nc; k++) {
-        size_t l = (size_t)(end[k] - beg[k]);
-        if (l != strlen(meas_cols[k]) || strncmp(beg[k], meas_cols[k], l))
-          MERR(beg[k] - line + 1, "header column %d is '%.*s', expected '%s' (header: %s,%s,%s,%s,%s,%s)",
-               k + 1, (int)l, beg[k], meas_cols[k], meas_cols[0], meas_cols[1], meas_cols[2],
-               meas_cols[3], meas_cols[4], meas_cols[5]);
-      }
-      if (nc != NMEAS_COLS)
-        MERR(nc > NMEAS_COLS ? beg[NMEAS_COLS] - line + 1 : (long)len + 1,
-             "the header has %d columns, expected %d (%s,%s,%s,%s,%s,%s)", nc, NMEAS_COLS,
-             meas_cols[0], meas_cols[1], meas_cols[2], meas_cols[3], meas_cols[4], meas_cols[5]);
-      have_header = 1;
-      continue;
-    }
-    if (nc != NMEAS_COLS)
-      MERR(nc > NMEAS_COLS ? beg[NMEAS_COLS] - line + 1 : (long)len + 1,
-           "%d columns, expected %d (%s,%s,%s,%s,%s,%s)", nc, NMEAS_COLS, meas_cols[0],
-           meas_cols[1], meas_cols[2], meas_cols[3], meas_cols[4], meas_cols[5]);
-    char name[64];
-    size_t l = (size_t)(end[0] - beg[0]);
-    snprintf(name, sizeof name, "%.*s", (int)(l < 63 ? l : 63), beg[0]);
-    int t = l < 63 ? kc_test_lookup(name) : -1;
-    if (t < 0)
-      MERR(beg[0] - line + 1, "unknown test '%.*s' (expected bump, roll, lateral, brake-left or brake-right)",
-           (int)l, beg[0]);
-    double row[5];
-    for (int k = 1; k < NMEAS_COLS; k++) {
-      char cell[128];
-      size_t cl = (size_t)(end[k] - beg[k]);
-      if (cl == 0) {
-        if (k == 1) MERR(beg[k] - line + 1, "column 'input' is empty");
-        row[k - 1] = NAN;
-        continue;
-      }
-      if (cl >= sizeof cell)
-        MERR(beg[k] - line + 1, "column '%s': the cell is too long to be a number", meas_cols[k]);
-      memcpy(cell, beg[k], cl);
-      cell[cl] = 0;
-      char *ep;
-      errno = 0;
-      double v = strtod(cell, &ep);
-      if (ep == cell || *ep || !isfinite(v) || errno == ERANGE || strpbrk(cell, "xX"))   /* decimal only */
-        MERR(beg[k] - line + 1, "column '%s': '%s' is not a finite number", meas_cols[k], cell);
-      row[k - 1] = v;
-    }
-    if (!(isfinite(row[1]) || isfinite(row[2]) || isfinite(row[3]) || isfinite(row[4])))
-      MERR(beg[2] - line + 1, "the row has an input but no measured value");
-    /* within the simulated range of this test (tests not run are only syntax-checked) */
-    for (int i = 0; i < nres; i++) {
-      if (res[i].test != (ctba_kc_test)t || !res[i].curves) continue;
-      const double *x = ctba_table_column(res[i].curves, COL_X);
-      size_t n = ctba_table_nrows(res[i].curves);
-      double lo = INFINITY, hi = -INFINITY;
-      for (size_t j = 0; j < n; j++) lo = fmin(lo, x[j]), hi = fmax(hi, x[j]);
-      double tol = 1e-6 * (hi - lo);
-      if (!(row[0] >= lo - tol && row[0] <= hi + tol))
-        MERR(beg[1] - line + 1, "input %g %s is outside the simulated %s range [%g, %g] %s",
-             row[0], kc_specs[t].xunit, kc_specs[t].name, lo, hi, kc_specs[t].xunit);
-    }
-    if (!m->t[t].n) m->t[t].first_line = lineno;
-    if (meas_push(&m->t[t], row)) {
-      snprintf(err, errlen, "out of memory");
-      rc = BG_ENOMEM;
-      goto done;
-    }
+    int nc = bg_csv_split(line, ',', NMEAS_COLS + 1, beg, end), ln = bg_lines_number(lr);
+    if (have_header) rc = meas_row(path, ln, line, beg, end, nc, res, nres, m, err, errlen);
+    else rc = meas_header(path, ln, line, beg, end, nc, err, errlen), have_header = 1;
   }
-  if (ferror(f)) {
-    snprintf(err, errlen, "%s: error: read error", path);
-    rc = BG_EIO;
-    goto done;
-  }
-  if (!have_header) {
-    lineno = lineno ? lineno : 1;
-    MERR(1, "no header line (expected %s,%s,%s,%s,%s,%s)", meas_cols[0], meas_cols[1],
-         meas_cols[2], meas_cols[3], meas_cols[4], meas_cols[5]);
-  }
-  for (int t = 0; t < CTBA_KC_NTESTS; t++) {
+  if (!rc && got < 0) rc = got;
+  int lineno = bg_lines_number(lr);
+  bg_lines_close(&lr);
+  if (!rc && !have_header)
+    rc = bg_cli_err_at(err, errlen, BG_ESYNTAX, path, lineno ? lineno : 1, 1, "no header line (expected %s)", MEAS_HEADER);
+  for (int t = 0; t < CTBA_KC_NTESTS && !rc; t++) {
     meas_set *s = &m->t[t];
     if (!s->n) continue;
-    double x0 = s->v[0];
     int spread = 0;
-    for (size_t j = 1; j < s->n; j++) spread |= s->v[5 * j] != x0;
-    if (!spread) {
-      lineno = s->first_line;
-      MERR(1, "test '%s' has %s: a slope needs at least 2 different inputs", kc_specs[t].name,
-           s->n == 1 ? "a single point" : "one input value only");
-    }
+    for (size_t j = 1; j < s->n; j++) spread |= s->v[5 * j] != s->v[0];
+    if (!spread)
+      rc = bg_cli_err_at(err, errlen, BG_ESYNTAX, path, s->first_line, 1,
+                         "test '%s' has %s: a slope needs at least 2 different inputs", kc_specs[t].name,
+                         s->n == 1 ? "a single point" : "one input value only");
   }
-#undef MERR
-done:
-  fclose(f);
   if (rc) meas_free(m);
   return rc;
 }

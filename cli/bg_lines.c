@@ -40,6 +40,7 @@ int bg_lines_open(bg_lines **out, const char *path, char *err, size_t errlen) {
   if (!r->f) {
     int e = errno;
     bg_lines_close(&r);
+    errno = e;   /* for a caller that words its own message */
     return bg_cli_err(err, errlen, BG_EIO, "%s: error: cannot open: %s", path, strerror(e));
   }
   *out = r;

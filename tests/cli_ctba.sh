@@ -81,5 +81,11 @@ rc=$?
 check "failing report: exit != 0" '[ $rc -ne 0 ]'
 check "failing report: no content" '[ ! -d "$T/rep_bad" ] || [ -z "$(ls -A "$T/rep_bad")" ]'
 
+# ---- a scenario's CSV series with a line longer than 1 KB: read whole, not cut at 1024 bytes ----
+printf 'duration 1 s\nspeed 65 km/h\nsteer csv long.csv unit=deg\n' >"$T/long.scn"
+{ printf 't, deg\n0, 0\n'; printf '0.5, 1   # %s\n' "$(head -c 1500 /dev/zero | tr '\0' c)"; printf '1, 1\n'; } >"$T/long.csv"
+"$CTBA" simulate "$T/long.scn" --out "$T/long" --quiet >"$T/out" 2>"$T/err"
+check "scenario CSV with a 1.5 KB line" '[ $? -eq 0 ] && [ -s "$T/long/long.csv" ]'
+
 echo "$pass passed, $fail failed"
 [ "$fail" -eq 0 ]
