@@ -31,10 +31,26 @@ typedef struct {
   int quiet;                 /* --quiet: no progress, no chatter */
 } ctba_ctx;
 
-/* Parse the common options out of argv (they may appear anywhere); the rest is left in
-** argv[0..*argc) in order.  Applies --params and --set to ctx->params (created here), then
-** validates it.  Returns 0, or prints the error to stderr and returns nonzero. */
-int ctba_ctx_parse(ctba_ctx *ctx, int *argc, char **argv);
+/* The options of one command after the command line was read (getopt_long, ctba_main.c):
+** the command's own options in the order given, each with its value (NULL for a flag), and the
+** operands.  The common options are in the ctba_ctx. */
+typedef enum {
+  CTBA_OPT_SPEED = 256, CTBA_OPT_STEER, CTBA_OPT_RAMP, CTBA_OPT_T_END, CTBA_OPT_T_STEP, CTBA_OPT_SPEED_GAIN,
+  CTBA_OPT_DT, CTBA_OPT_STEPS, CTBA_OPT_MEASURED, CTBA_OPT_LATEX, CTBA_OPT_RIG
+} ctba_opt_id;
+typedef struct {
+  ctba_opt_id id;
+  const char *name;          /* "--speed", for messages */
+  const char *arg;
+} ctba_opt;
+#define CTBA_MAX_OPTS 64
+typedef struct {
+  ctba_opt opt[CTBA_MAX_OPTS];
+  int nopt;
+  char **pos;                /* operands */
+  int npos;
+} ctba_args;
+
 void ctba_ctx_free(ctba_ctx *ctx);
 
 /* Build and compile a composition ("vehicle.bg", "rig.bg", or any file of the model folder)
@@ -177,11 +193,15 @@ typedef struct {
 } ctba_mode;
 int ctba_modes_run(const ctba_ctx *ctx, double speed_kph, ctba_mode **modes, int *nmodes, char *err, size_t errlen);
 
-/* Commands (argv excludes the command word; common options already removed). */
-int ctba_cmd_modes(ctba_ctx *ctx, int argc, char **argv);
-int ctba_cmd_kc(ctba_ctx *ctx, int argc, char **argv);
-int ctba_cmd_step_steer(ctba_ctx *ctx, int argc, char **argv);
-int ctba_cmd_simulate(ctba_ctx *ctx, int argc, char **argv);
-int ctba_cmd_report(ctba_ctx *ctx, int argc, char **argv);
+/* Commands: 0, 1 (a model or input error, message on stderr) or 2 (usage). */
+int ctba_cmd_modes(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_kc(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_step_steer(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_simulate(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_report(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_static(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_equations(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_graph(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_params(ctba_ctx *ctx, const ctba_args *a);
 
 #endif

@@ -1,5 +1,5 @@
 /*
-** ctba_main.c -- the `ctba` command: the CTBA vehicle model and its tests from the shell.
+** ctba_main.c -- the `ctba` command line: the CTBA vehicle model and its tests from the shell.
 **
 **   ctba report          K&C suite + step steer + modes into one folder (the main job)
 **   ctba kc [TEST]       SPMD kinematics & compliance tests
@@ -10,16 +10,107 @@
 **   ctba equations       the state equations as the engine derives them (--latex)
 **   ctba graph           the bond graph through Graphviz (--out DIR)
 **   ctba params          the parameter set as a file that --params reads back
-** Common options: --params FILE, --set NAME=VALUE[UNIT], --out DIR, --json, --model-dir DIR.
+**
+** The command line is read by getopt_long in two passes.  Before the command word only the
+** common options (--params, --set, --out, --json, --model-dir, --quiet) and --help / --version
+** are accepted; an option of one command placed there is refused with a hint to move it.  After
+** the command word getopt_long reads the common options and that command's own (the commands[]
+** table says which), in any order with the operands; the command function gets its own options
+** in order (ctba_args) and the context (ctba_ctx) with the parameter set already read, set and
+** validated.  Every command answers --help (its usage, exit 0) and --version; a mistyped
+** command or option gets a did-you-mean.  Exit status: 0, 1 for a model or input error, 2 for
+** a usage error.
 */
 #include "ctba.h"
 #include "ctba_out.h"
 
-#include <math.h>
+#include <getopt.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <unistd.h>
+
+enum { OPT_PARAMS = 1, OPT_SET, OPT_OUT, OPT_JSON, OPT_MODEL_DIR, OPT_QUIET, OPT_HELP, OPT_VERSION };
+
+/* Every long option: the common ones, then each command's own (ids CTBA_OPT_*). */
+static const struct option all_options[] = {
+    {"params", required_argument, NULL, OPT_PARAMS},
+    {"set", required_argument, NULL, OPT_SET},
+    {"out", required_argument, NULL, OPT_OUT},
+    {"json", no_argument, NULL, OPT_JSON},
+    {"model-dir", required_argument, NULL, OPT_MODEL_DIR},
+    {"quiet", no_argument, NULL, OPT_QUIET},
+    {"help", no_argument, NULL, OPT_HELP},
+    {"version", no_argument, NULL, OPT_VERSION},
+    {"speed", required_argument, NULL, CTBA_OPT_SPEED},
+    {"steer", required_argument, NULL, CTBA_OPT_STEER},
+    {"ramp", required_argument, NULL, CTBA_OPT_RAMP},
+    {"t-end", required_argument, NULL, CTBA_OPT_T_END},
+    {"t-step", required_argument, NULL, CTBA_OPT_T_STEP},
+    {"speed-gain", required_argument, NULL, CTBA_OPT_SPEED_GAIN},
+    {"dt", required_argument, NULL, CTBA_OPT_DT},
+    {"steps", required_argument, NULL, CTBA_OPT_STEPS},
+    {"measured", required_argument, NULL, CTBA_OPT_MEASURED},
+    {"latex", no_argument, NULL, CTBA_OPT_LATEX},
+    {"rig", no_argument, NULL, CTBA_OPT_RIG},
+    {NULL, 0, NULL, 0},
+};
+#define NCOMMON 8   /* the first NCOMMON entries are accepted by every command */
+#define BIT(id) (1u << ((id)-CTBA_OPT_SPEED))
+
+typedef struct {
+  const char *name;
+  int (*fn)(ctba_ctx *, const ctba_args *);
+  unsigned opts;             /* BIT(CTBA_OPT_*) of the command's own options */
+  int max_operands;          /* -1: any number */
+  const char *synopsis;      /* after "ctba NAME" */
+  const char *help;          /* what it does, and its own options */
+} ctba_command;
+
+static const ctba_command commands[] = {
+    {"report", ctba_cmd_report, 0, 0, "[--out DIR]",
+     "K&C suite, step steer and modes: HTML, CSV, .mat, JSON and plots in one folder (default ctba-report).\n"},
+    {"kc", ctba_cmd_kc, BIT(CTBA_OPT_STEPS) | BIT(CTBA_OPT_MEASURED), -1,
+     "[bump|roll|lateral|brake-left|brake-right|all] [--steps N] [--measured FILE.csv]",
+     "SPMD kinematics & compliance tests on the rig (default: all), curves and metrics.\n"
+     "  --steps N              load steps per test (2 to 100000, default 50)\n"
+     "  --measured FILE.csv    measured curves to compare with (format: docs/kc.md)\n"},
+    {"step-steer", ctba_cmd_step_steer,
+     BIT(CTBA_OPT_SPEED) | BIT(CTBA_OPT_STEER) | BIT(CTBA_OPT_RAMP) | BIT(CTBA_OPT_T_END) | BIT(CTBA_OPT_T_STEP) |
+         BIT(CTBA_OPT_SPEED_GAIN) | BIT(CTBA_OPT_DT),
+     0, "[--speed KPH] [--steer DEG] [--ramp S] [--t-end S] [--t-step S] [--speed-gain G] [--dt S]",
+     "ISO 7401 step steer (default 65 km/h, 3 deg left) with its metrics and time histories.\n"
+     "  --speed KPH            test speed (65)\n"
+     "  --steer DEG            front road-wheel angle, left + (3)\n"
+     "  --ramp S               steering ramp time (0.1; 0: a true step)\n"
+     "  --t-end S              end of the run (4)\n"
+     "  --t-step S             start of the ramp (0.5)\n"
+     "  --speed-gain G         speed controller gain, N m s/m (1500; 0: speed free)\n"
+     "  --dt S                 sample interval of the time histories (0.005)\n"},
+    {"simulate", ctba_cmd_simulate, 0, 1, "SCENARIO [--out DIR] [--json]",
+     "Simulate a scenario file (speed, road, steer and wheel-torque inputs; docs/dynamics.md).\n"},
+    {"modes", ctba_cmd_modes, BIT(CTBA_OPT_SPEED), 0, "[--speed KPH]",
+     "Natural frequencies and damping ratios at a speed (65 km/h), each named by its motion.\n"
+     "  --speed KPH            forward speed\n"},
+    {"static", ctba_cmd_static, 0, 0, "", "Equilibrium under gravity at rest: tyre loads, spring deflections.\n"},
+    {"equations", ctba_cmd_equations, BIT(CTBA_OPT_LATEX) | BIT(CTBA_OPT_RIG), 0, "[--latex] [--rig]",
+     "The state equations of the vehicle (or the K&C rig) as the engine derives them.\n"
+     "  --latex                as LaTeX\n"
+     "  --rig                  the K&C rig composition instead of the vehicle on the road\n"},
+    {"graph", ctba_cmd_graph, 0, 0, "[--out DIR]",
+     "The bond graph and each subsystem as DOT, and SVG through Graphviz (default ctba-graph).\n"},
+    {"params", ctba_cmd_params, 0, 0, "", "The parameter set, as a file --params reads back.\n"},
+};
+#define NCOMMANDS ((int)(sizeof commands / sizeof commands[0]))
+
+static const char common_help[] =
+    "common options (before or after the command word):\n"
+    "  --params FILE          read a parameter file (name = value unit)\n"
+    "  --set NAME=VALUE[UNIT] override one parameter (repeatable), e.g. --set k_ty=300kN.m/rad\n"
+    "  --out DIR              output folder\n"
+    "  --json                 JSON summary on stdout\n"
+    "  --model-dir DIR        read the bond-graph files from DIR instead of the built-in ones\n"
+    "  --quiet                no progress display\n"
+    "  --help, --version      this help (or a command's), the version\n";
 
 static void usage(FILE *f) {
   fprintf(f,
@@ -36,187 +127,209 @@ static void usage(FILE *f) {
           "  equations [--latex]            the state equations as the engine derives them\n"
           "  graph [--out DIR]              the bond graph (DOT, and SVG through Graphviz)\n"
           "  params                         the parameter set, as a file --params reads back\n"
-          "common options:\n"
-          "  --params FILE          read a parameter file (name = value unit)\n"
-          "  --set NAME=VALUE[UNIT] override one parameter (repeatable), e.g. --set k_ty=300kN.m/rad\n"
-          "  --out DIR              output folder\n"
-          "  --json                 JSON summary on stdout\n"
-          "  --model-dir DIR        read the bond-graph files from DIR instead of the built-in ones\n"
-          "  --quiet                no progress display\n");
+          "%s"
+          "'ctba COMMAND --help' describes one command.\n",
+          common_help);
 }
 
-static int fail(const char *msg) {
-  fprintf(stderr, "ctba: error: %s\n", msg);
-  return 1;
+static void command_help(const ctba_command *c) {
+  printf("usage: ctba %s%s%s\n%s%s", c->name, *c->synopsis ? " " : "", c->synopsis, c->help, common_help);
 }
 
-static int cmd_params(ctba_ctx *ctx, int argc, char **argv) {
-  if (argc > 0) return fail("params takes no arguments");
-  if (ctba_params_write(ctx->params, stdout)) return fail("cannot write the parameters");
+static int version(void) {
+  printf("ctba %s\n", bg_cli_version());
   return 0;
 }
 
-static int cmd_equations(ctba_ctx *ctx, int argc, char **argv) {
-  int latex = 0;
-  const char *top = "vehicle.bg";
-  for (int i = 0; i < argc; i++) {
-    if (!strcmp(argv[i], "--latex")) latex = 1;
-    else if (!strcmp(argv[i], "--rig")) top = "rig.bg";
-    else {
-      fprintf(stderr, "ctba: error: unknown argument '%s'\n", argv[i]);
-      return 2;
-    }
-  }
-  bg_model *m;
-  char err[1024];
-  if (ctba_build(ctx, top, &m, err, sizeof err)) return fail(err);
-  int rc = bg_model_print_equations(m, stdout, latex ? BG_PRINT_LATEX : BG_PRINT_TEXT);
-  bg_model_free(&m);
-  return rc ? 1 : 0;
+static const ctba_command *find_command(const char *name) {
+  for (int i = 0; i < NCOMMANDS; i++)
+    if (!strcmp(name, commands[i].name)) return &commands[i];
+  return NULL;
 }
 
-/* DOT of the whole composition (and of each subsystem instance) into DIR, SVG through dot. */
-static int cmd_graph(ctba_ctx *ctx, int argc, char **argv) {
-  const char *dir = ctx->out_dir ? ctx->out_dir : "ctba-graph";
-  if (argc > 0) return fail("graph takes no arguments besides --out DIR");
-  char err[1024];
-  if (bg_cli_mkdir_p(dir, err, sizeof err)) return fail(err);
-  static const char *tops[] = {"vehicle.bg", "rig.bg"};
-  int have_dot = system("command -v dot >/dev/null 2>&1") == 0;
-  for (size_t t = 0; t < sizeof tops / sizeof tops[0]; t++) {
-    bg_model *m;
-    if (ctba_build(ctx, tops[t], &m, err, sizeof err)) return fail(err);
-    const char *prefixes[] = {"", "body.", "front.", "rear.", NULL};
-    for (int k = 0; prefixes[k]; k++) {
-      if (t == 1 && k > 0) break;
-      char base[256], path[4400];
-      snprintf(base, sizeof base, "%.*s%s%.*s", (int)(strlen(tops[t]) - 3), tops[t], k ? "_" : "",
-               k ? (int)strlen(prefixes[k]) - 1 : 0, prefixes[k]);
-      snprintf(path, sizeof path, "%s/%s.dot", dir, base);
-      bg_afile *af;
-      if (bg_afile_open(&af, path, err, sizeof err)) {
-        bg_model_free(&m);
-        return fail(err);
-      }
-      int rc = bg_model_write_dot_subset(m, bg_afile_stream(af), prefixes[k]);
-      if (rc || bg_afile_commit(&af, err, sizeof err)) {
-        bg_afile_abort(&af);
-        bg_model_free(&m);
-        return fail(rc ? bg_model_errmsg(m) : err);
-      }
-      if (have_dot) {
-        char cmd[9000];
-        snprintf(cmd, sizeof cmd, "dot -Tsvg '%s/%s.dot' -o '%s/.%s.svg.tmp' && mv '%s/.%s.svg.tmp' '%s/%s.svg'", dir, base,
-                 dir, base, dir, base, dir, base);
-        if (system(cmd) != 0) fprintf(stderr, "ctba: warning: Graphviz could not render %s.dot\n", base);
-      }
-      if (!ctx->quiet) printf("%s/%s.dot%s\n", dir, base, have_dot ? " (+ .svg)" : "");
-    }
-    bg_model_free(&m);
+/* "unknown option '--spede' (did you mean '--speed'?)" among the options a command takes. */
+static void unknown_option(const char *prog, const char *arg, const ctba_command *c) {
+  const char *names[sizeof all_options / sizeof all_options[0]];
+  char word[64];
+  int n = 0;
+  for (int i = 0; all_options[i].name; i++)
+    if (i < NCOMMON || (c && (c->opts & BIT(all_options[i].val)))) names[n++] = all_options[i].name;
+  snprintf(word, sizeof word, "%.*s", (int)strcspn(arg + strspn(arg, "-"), "="), arg + strspn(arg, "-"));
+  const char *near = bg_cli_closest(word, names, n);
+  if (near) fprintf(stderr, "%s: error: unknown option '%s' (did you mean '--%s'?)\n", prog, arg, near);
+  else fprintf(stderr, "%s: error: unknown option '%s'\n", prog, arg);
+}
+
+/* Parameter files, then --set assignments, then the checks of the whole set. */
+typedef struct {
+  const char *pfiles[16], *sets[128];
+  int npf, nsets;
+} pending_params;
+
+static int common_option(ctba_ctx *ctx, pending_params *pp, int c, const char *arg) {
+  switch (c) {
+  case OPT_PARAMS:
+    if (pp->npf == 16) return fprintf(stderr, "ctba: error: too many --params\n"), 2;
+    pp->pfiles[pp->npf++] = arg;
+    break;
+  case OPT_SET:
+    if (pp->nsets == 128) return fprintf(stderr, "ctba: error: too many --set\n"), 2;
+    pp->sets[pp->nsets++] = arg;
+    break;
+  case OPT_OUT: ctx->out_dir = arg; break;
+  case OPT_JSON: ctx->json = 1; break;
+  case OPT_MODEL_DIR: ctx->model_dir = arg; break;
+  case OPT_QUIET: ctx->quiet = 1; break;
+  default: return -1;
   }
   return 0;
 }
 
-/* Static equilibrium under gravity: tyre loads per corner, spring deflections, ride height. */
-static int cmd_static(ctba_ctx *ctx, int argc, char **argv) {
-  if (argc > 0) return fail("static takes no arguments");
-  bg_model *m;
-  char err[1024];
-  if (ctba_build(ctx, "vehicle.bg", &m, err, sizeof err)) return fail(err);
-  int n = bg_model_nstates(m), ny = bg_model_noutputs(m);
-  double *x = calloc((size_t)n + 1, sizeof(double)), *y = calloc((size_t)ny + 1, sizeof(double));
-  if (!x || !y) return fail("out of memory");
-  int rc = ctba_static_equilibrium(m, x, err, sizeof err);
-  if (!rc) rc = bg_model_outputs(m, 0, x, y);
-  if (rc) {
-    free(x);
-    free(y);
-    bg_model_free(&m);
-    return fail(err);
-  }
-  static const char *loads[] = {"N_fl", "N_fr", "N_rl", "N_rr"};
-  static const char *defl[] = {"q_s_fl", "q_s_fr", "q_s_rl", "q_s_rr"};
-  static const char *corner[] = {"fl", "fr", "rl", "rr"};
-  double N[4], S[4];
-  for (int k = 0; k < 4; k++) {
-    int i = ctba_out_index(m, loads[k], err, sizeof err), j = ctba_out_index(m, defl[k], err, sizeof err);
-    if (i < 0 || j < 0) {
-      free(x);
-      free(y);
-      bg_model_free(&m);
-      return fail(err);
-    }
-    N[k] = y[i];
-    S[k] = y[j];
-  }
-  int ih = bg_model_output_index(m, "ride_height_change");
-  double rh = ih >= 0 ? y[ih] : NAN;
-  double W = 0;
-  for (int k = 0; k < 4; k++) W += N[k];
-  if (ctx->json) {
-    bg_json *j = bg_json_new_stream(stdout);
-    bg_json_begin_object(j);
-    bg_json_key(j, "tire_load_N");
-    bg_json_begin_object(j);
-    for (int k = 0; k < 4; k++) {
-      bg_json_key(j, corner[k]);
-      bg_json_number(j, N[k]);
-    }
-    bg_json_end_object(j);
-    bg_json_key(j, "spring_deflection_m");
-    bg_json_begin_object(j);
-    for (int k = 0; k < 4; k++) {
-      bg_json_key(j, corner[k]);
-      bg_json_number(j, S[k]);
-    }
-    bg_json_end_object(j);
-    bg_json_key(j, "total_load_N");
-    bg_json_number(j, W);
-    bg_json_key(j, "front_axle_share");
-    bg_json_number(j, (N[0] + N[1]) / W);
-    bg_json_key(j, "ride_height_change_m");
-    bg_json_number(j, rh);
-    bg_json_end_object(j);
-    bg_json_finish(j);
-    bg_json_free(&j);
-  } else {
-    printf("static equilibrium under gravity (vehicle at rest)\n");
-    printf("  corner   tyre load [N]   spring deflection [mm]\n");
-    for (int k = 0; k < 4; k++) printf("  %-6s %15.1f %24.3f\n", corner[k], N[k], S[k] * 1e3);
-    printf("  total tyre load %.1f N, front axle share %.1f %%\n", W, 100 * (N[0] + N[1]) / W);
-    if (isfinite(rh)) printf("  ride height change at the CG %.3f mm\n", rh * 1e3);
-  }
-  free(x);
-  free(y);
-  bg_model_free(&m);
+static int apply_params(ctba_ctx *ctx, const pending_params *pp) {
+  ctx->params = ctba_params_new();
+  if (!ctx->params) return fprintf(stderr, "ctba: error: out of memory\n"), 1;
+  for (int i = 0; i < pp->npf; i++)
+    if (ctba_params_read_file(ctx->params, pp->pfiles[i])) return fprintf(stderr, "%s\n", ctba_params_errmsg(ctx->params)), 1;
+  for (int i = 0; i < pp->nsets; i++)
+    if (ctba_params_set_string(ctx->params, pp->sets[i])) return fprintf(stderr, "%s\n", ctba_params_errmsg(ctx->params)), 1;
+  if (ctba_params_validate(ctx->params)) return fprintf(stderr, "%s\n", ctba_params_errmsg(ctx->params)), 1;
   return 0;
+}
+
+static const char *option_name(int val) {
+  for (int i = 0; all_options[i].name; i++)
+    if (all_options[i].val == val) return all_options[i].name;
+  return "?";
+}
+
+/* An option of some command where it does not belong: before the command word, or after the
+** word of a command that does not take it. */
+static int misplaced_option(const char *prog, int c, const ctba_command *cmd) {
+  const char *o = option_name(c);
+  if (!cmd) {
+    char who[160] = "";
+    size_t n = 0;
+    for (int i = 0; i < NCOMMANDS; i++)
+      if (commands[i].opts & BIT(c))
+        n += (size_t)snprintf(who + n, sizeof who - n, "%sctba %s --%s", n ? ", " : "", commands[i].name, o);
+    fprintf(stderr, "%s: error: option '--%s' goes after the command word (%s)\n", prog, o, who);
+  } else
+    fprintf(stderr, "%s: error: '%s' has no option '--%s' (ctba %s --help)\n", prog, cmd->name, o, cmd->name);
+  return 2;
+}
+
+/* The message for an option getopt_long did not accept (c is '?' or ':'). */
+static int bad_option(const char *prog, char **argv, int c, const ctba_command *cmd) {
+  const char *arg = argv[optind - 1];
+  if (c == ':') fprintf(stderr, "%s: error: option '%s' needs a value\n", prog, arg);
+  else unknown_option(prog, arg, cmd);
+  return 2;
+}
+
+/* Pass 1: the options before the command word.  Returns -1 to go on, or an exit status. */
+static int read_global(int argc, char **argv, ctba_ctx *ctx, pending_params *pp) {
+  int c;
+  opterr = 0;
+  optind = 0;   /* 0, not 1: glibc then starts afresh (its permutation state included) */
+  while ((c = getopt_long(argc, argv, "+:hq", all_options, NULL)) != -1) {
+    if (c == 'h' || c == OPT_HELP) return usage(stdout), 0;
+    if (c == OPT_VERSION) return version();
+    if (c == 'q') c = OPT_QUIET;
+    if (c == '?' || c == ':') return bad_option("ctba", argv, c, NULL);
+    if (c >= CTBA_OPT_SPEED) return misplaced_option("ctba", c, NULL);
+    int rc = common_option(ctx, pp, c, optarg);
+    if (rc) return rc;
+  }
+  return -1;
+}
+
+/* Pass 2: the command's options and operands, argv[0] being the command word. */
+static int read_command(const ctba_command *cmd, int argc, char **argv, ctba_ctx *ctx, pending_params *pp,
+                        ctba_args *a) {
+  char prog[64];
+  int c;
+  snprintf(prog, sizeof prog, "ctba %s", cmd->name);
+  optind = 0;
+  while ((c = getopt_long(argc, argv, ":hq", all_options, NULL)) != -1) {
+    if (c == 'h' || c == OPT_HELP) return command_help(cmd), 0;
+    if (c == OPT_VERSION) return version();
+    if (c == 'q') c = OPT_QUIET;
+    if (c == '?' || c == ':') return bad_option(prog, argv, c, cmd);
+    if (c >= CTBA_OPT_SPEED && !(cmd->opts & BIT(c))) return misplaced_option(prog, c, cmd);
+    if (c >= CTBA_OPT_SPEED) {
+      if (a->nopt == CTBA_MAX_OPTS) return fprintf(stderr, "%s: error: too many options\n", prog), 2;
+      a->opt[a->nopt].id = (ctba_opt_id)c;
+      a->opt[a->nopt].name = NULL;   /* name_options */
+      a->opt[a->nopt++].arg = optarg;
+      continue;
+    }
+    int rc = common_option(ctx, pp, c, optarg);
+    if (rc) return rc;
+  }
+  a->pos = argv + optind;
+  a->npos = argc - optind;
+  if (cmd->max_operands >= 0 && a->npos > cmd->max_operands) {
+    if (cmd->max_operands == 1 && a->npos > 1)
+      fprintf(stderr, "%s: error: unexpected argument '%s' (usage: ctba %s %s)\n", prog, a->pos[1], cmd->name, cmd->synopsis);
+    else
+      fprintf(stderr, "%s: error: unexpected argument '%s' (usage: ctba %s%s%s)\n", prog, a->pos[cmd->max_operands],
+              cmd->name, *cmd->synopsis ? " " : "", cmd->synopsis);
+    return 2;
+  }
+  return -1;
+}
+
+/* The option names for messages: "--speed" whatever form was typed ("--spe", "--speed=3"). */
+static void name_options(ctba_args *a) {
+  static char names[sizeof all_options / sizeof all_options[0]][24];
+  for (int i = 0; i < a->nopt; i++)
+    for (int k = NCOMMON; all_options[k].name; k++)
+      if (all_options[k].val == (int)a->opt[i].id) {
+        snprintf(names[k], sizeof names[k], "--%s", all_options[k].name);
+        a->opt[i].name = names[k];
+      }
 }
 
 int main(int argc, char **argv) {
-  if (argc < 2 || !strcmp(argv[1], "--help") || !strcmp(argv[1], "-h") || !strcmp(argv[1], "help")) {
-    usage(argc < 2 ? stderr : stdout);
-    return argc < 2 ? 2 : 0;
+  ctba_ctx ctx;
+  pending_params pp;
+  memset(&ctx, 0, sizeof ctx);
+  memset(&pp, 0, sizeof pp);
+  if (argc < 2) {
+    usage(stderr);
+    return 2;
   }
-  const char *cmd = argv[1];
-  static const struct {
-    const char *name;
-    int (*fn)(ctba_ctx *, int, char **);
-  } cmds[] = {
-      {"report", ctba_cmd_report},   {"kc", ctba_cmd_kc},         {"step-steer", ctba_cmd_step_steer},
-      {"simulate", ctba_cmd_simulate}, {"modes", ctba_cmd_modes},  {"static", cmd_static},
-      {"equations", cmd_equations},  {"graph", cmd_graph},        {"params", cmd_params},
-  };
-  for (size_t i = 0; i < sizeof cmds / sizeof cmds[0]; i++) {
-    if (strcmp(cmd, cmds[i].name)) continue;
-    ctba_ctx ctx;
-    int n = argc - 2;
-    char **rest = argv + 2;
-    int rc = ctba_ctx_parse(&ctx, &n, rest);
-    if (!rc) rc = cmds[i].fn(&ctx, n, rest);
-    ctba_ctx_free(&ctx);
-    return rc;
+  int rc = read_global(argc, argv, &ctx, &pp);
+  if (rc >= 0) return rc;
+  if (optind >= argc) {
+    fprintf(stderr, "ctba: error: no command given\n");
+    usage(stderr);
+    return 2;
   }
-  fprintf(stderr, "ctba: error: unknown command '%s'\n", cmd);
-  usage(stderr);
-  return 2;
+  const char *word = argv[optind];
+  if (!strcmp(word, "help")) {
+    const ctba_command *c = optind + 1 < argc ? find_command(argv[optind + 1]) : NULL;
+    if (c) command_help(c);
+    else usage(stdout);
+    return 0;
+  }
+  const ctba_command *cmd = find_command(word);
+  if (!cmd) {
+    const char *names[NCOMMANDS];
+    for (int i = 0; i < NCOMMANDS; i++) names[i] = commands[i].name;
+    const char *near = bg_cli_closest(word, names, NCOMMANDS);
+    if (near) fprintf(stderr, "ctba: error: unknown command '%s' (did you mean '%s'?)\n", word, near);
+    else fprintf(stderr, "ctba: error: unknown command '%s'\n", word);
+    usage(stderr);
+    return 2;
+  }
+  ctba_args args;
+  memset(&args, 0, sizeof args);
+  rc = read_command(cmd, argc - optind, argv + optind, &ctx, &pp, &args);
+  if (rc >= 0) return rc;
+  name_options(&args);
+  rc = apply_params(&ctx, &pp);
+  if (!rc) rc = cmd->fn(&ctx, &args);
+  ctba_ctx_free(&ctx);
+  return rc;
 }

@@ -323,18 +323,13 @@ static void json_modes(bg_json *j, const ctba_mode *md, int nm) {
   bg_json_end_array(j);
 }
 
-int ctba_cmd_modes(ctba_ctx *ctx, int argc, char **argv) {
+int ctba_cmd_modes(ctba_ctx *ctx, const ctba_args *a) {
   double speed = 65.0;
-  for (int i = 0; i < argc; i++) {
-    if (!strcmp(argv[i], "--speed") && i + 1 < argc) {
-      char *end;
-      speed = strtod(argv[++i], &end);
-      if (end == argv[i] || *end || !(speed > 0)) {
-        fprintf(stderr, "ctba: error: --speed needs a positive number of km/h, not '%s'\n", argv[i]);
-        return 2;
-      }
-    } else {
-      fprintf(stderr, "ctba: error: unknown argument '%s' (modes takes --speed KPH)\n", argv[i]);
+  for (int i = 0; i < a->nopt; i++) {
+    char *end;
+    speed = strtod(a->opt[i].arg, &end);
+    if (end == a->opt[i].arg || *end || !(speed > 0)) {
+      fprintf(stderr, "ctba: error: --speed needs a positive number of km/h, not '%s'\n", a->opt[i].arg);
       return 2;
     }
   }

@@ -605,11 +605,8 @@ static void print_summary(const report_data *d, const char *dir) {
       }
 }
 
-int ctba_cmd_report(ctba_ctx *ctx, int argc, char **argv) {
-  if (argc > 0) {
-    fprintf(stderr, "ctba: error: unknown argument '%s' (report takes --out DIR)\n", argv[0]);
-    return 2;
-  }
+int ctba_cmd_report(ctba_ctx *ctx, const ctba_args *a) {
+  (void)a;
   const char *dir = ctx->out_dir ? ctx->out_dir : "ctba-report";
   char err[2048] = "";
   report_data d;

@@ -599,8 +599,9 @@ static void warn_liftoff(const ctba_table *t) {
   }
 }
 
-int ctba_cmd_simulate(ctba_ctx *ctx, int argc, char **argv) {
-  if (argc != 1) {
+int ctba_cmd_simulate(ctba_ctx *ctx, const ctba_args *a) {
+  char **argv = a->pos;
+  if (a->npos != 1) {
     fprintf(stderr, "ctba: error: usage: ctba simulate SCENARIO [--out DIR] [--json]\n");
     return 2;
   }

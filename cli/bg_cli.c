@@ -22,6 +22,7 @@
 #include <string.h>
 #include <sys/stat.h>
 #include <sys/types.h>
+#include <unistd.h>
 
 #ifndef BG_VERSION
 #define BG_VERSION "0"
@@ -113,6 +114,21 @@ int bg_cli_path_beside(char *out, size_t n, const char *base, const char *name) 
   size_t dl = name[0] == '/' ? 0 : bg_cli_dirlen(base);
   int w = snprintf(out, n, "%.*s%s", (int)dl, base, name);
   return w < 0 || (size_t)w >= n ? BG_EARG : 0;
+}
+
+int bg_cli_have_program(const char *name) {
+  const char *path = getenv("PATH");
+  char buf[4096];
+  if (!name || !*name) return 0;
+  if (strchr(name, '/')) return access(name, X_OK) == 0;
+  for (const char *p = path ? path : "/usr/bin:/bin"; *p;) {
+    size_t n = strcspn(p, ":");
+    int w = snprintf(buf, sizeof buf, "%.*s/%s", n ? (int)n : 1, n ? p : ".", name);
+    if (w > 0 && (size_t)w < sizeof buf && access(buf, X_OK) == 0) return 1;
+    p += n;
+    if (*p == ':') p++;
+  }
+  return 0;
 }
 
 int bg_cli_mkdir_p(const char *dir, char *err, size_t errlen) {

@@ -59,6 +59,8 @@ BG_API size_t bg_cli_dirlen(const char *path);
 /* name read beside the file base ("DIR/name" for base "DIR/file"; name unchanged when it is
 ** absolute or base has no folder) into out; BG_EARG when it does not fit in n bytes. */
 BG_API int bg_cli_path_beside(char *out, size_t n, const char *base, const char *name);
+/* Whether an executable of this name is on PATH. */
+BG_API int bg_cli_have_program(const char *name);
 /* mkdir -p: create dir and any missing parents (mode 0777 & ~umask).  An existing directory is
 ** fine; an existing non-directory is BG_EIO. */
 BG_API int bg_cli_mkdir_p(const char *dir, char *err, size_t errlen);

@@ -1,5 +1,5 @@
 /*
-** ctba_vehicle.c -- building the vehicle's compositions for the commands.
+** ctba_build.c -- building the vehicle's compositions for the commands.
 **
 ** The model files (the model folder) are embedded in the program at build time
 ** (ctba_embedded_models[]), so every command works with no file; --model-dir reads them from a
@@ -32,57 +32,6 @@ const char *const *ctba_model_names(void) {
     names[k] = NULL;
   }
   return names;
-}
-
-int ctba_ctx_parse(ctba_ctx *ctx, int *argc, char **argv) {
-  memset(ctx, 0, sizeof *ctx);
-  ctx->params = ctba_params_new();
-  if (!ctx->params) {
-    fprintf(stderr, "ctba: error: out of memory\n");
-    return 1;
-  }
-  int n = *argc, k = 0;
-  const char *pfiles[16];
-  int npf = 0;
-  const char *sets[128];
-  int nsets = 0;
-  for (int i = 0; i < n; i++) {
-    const char *a = argv[i];
-    int has_next = i + 1 < n;
-    if (!strcmp(a, "--json")) ctx->json = 1;
-    else if (!strcmp(a, "--quiet") || !strcmp(a, "-q")) ctx->quiet = 1;
-    else if (!strcmp(a, "--params") || !strcmp(a, "--set") || !strcmp(a, "--out") || !strcmp(a, "--model-dir")) {
-      if (!has_next) {
-        fprintf(stderr, "ctba: error: option %s needs a value\n", a);
-        return 2;
-      }
-      const char *v = argv[++i];
-      if (!strcmp(a, "--params")) {
-        if (npf == 16) { fprintf(stderr, "ctba: error: too many --params\n"); return 2; }
-        pfiles[npf++] = v;
-      } else if (!strcmp(a, "--set")) {
-        if (nsets == 128) { fprintf(stderr, "ctba: error: too many --set\n"); return 2; }
-        sets[nsets++] = v;
-      } else if (!strcmp(a, "--out")) ctx->out_dir = v;
-      else ctx->model_dir = v;
-    } else argv[k++] = argv[i];
-  }
-  *argc = k;
-  for (int i = 0; i < npf; i++)
-    if (ctba_params_read_file(ctx->params, pfiles[i])) {
-      fprintf(stderr, "%s\n", ctba_params_errmsg(ctx->params));
-      return 1;
-    }
-  for (int i = 0; i < nsets; i++)
-    if (ctba_params_set_string(ctx->params, sets[i])) {
-      fprintf(stderr, "%s\n", ctba_params_errmsg(ctx->params));
-      return 1;
-    }
-  if (ctba_params_validate(ctx->params)) {
-    fprintf(stderr, "%s\n", ctba_params_errmsg(ctx->params));
-    return 1;
-  }
-  return 0;
 }
 
 void ctba_ctx_free(ctba_ctx *ctx) {
