@@ -139,5 +139,45 @@ rc=$?
 LOG=$TMP/cc.log
 check "emit-c: output compiles with cc -c" [ $rc -eq 0 ]
 
+# ---- every refusal is said ----------------------------------------------------------------
+# an input whose time derivative the equations use (a capacitor across an effort source)
+printf 'param c = 2 F\nparam r = 1 ohm\ninput E = sin(t) V\nSE src e = E\nC cap c = c\nR res r = r\nC cap2 c = c\n0 v\n1 j\nbond src -> v\nbond v -> cap\nbond v -> j\nbond j -> res\nbond j -> cap2\n' > "$TMP/rate.bg"
+LOG=$TMP/rate.err
+"$BG" simulate "$TMP/rate.bg" --t-end 1 --set E=1 > /dev/null 2> "$LOG"
+check "--set of an input whose rate is used: non-zero exit" [ $? -ne 0 ]
+check "--set of an input whose rate is used: the engine's message on stderr" grep -q "input 'E' cannot be replaced" "$LOG"
+# a --set unit of the wrong dimension: volts declared, kilograms given
+printf 'param V = 12 V\nparam r = 2 ohm\nparam c = 0.25 F\nSE src e = V\nR res r = r\nC cap c = c\n1 j\nbond src -> j\nbond j -> res\nbond j -> cap\n' > "$TMP/volts.bg"
+LOG=$TMP/volts.err
+"$BG" simulate "$TMP/volts.bg" --t-end 1 --set V=3kg > "$TMP/volts.out" 2> "$LOG"
+check "--set V=3kg on a parameter in volts: non-zero exit" [ $? -ne 0 ]
+check "--set V=3kg: --set:1:4: error: naming the unit" grep -q "^--set:1:4: error: bad unit 'kg' for 'V'" "$LOG"
+"$BG" simulate "$TMP/volts.bg" --t-end 1 --set V=3000mV > "$TMP/volts.out" 2> "$LOG"
+check "--set V=3000mV: accepted" [ $? -eq 0 ]
+"$BG" simulate "$TMP/volts.bg" --t-end 1 --set Vv=3 > /dev/null 2> "$LOG"
+check "--set of a mistyped name: did you mean" grep -q "did you mean 'V'" "$LOG"
+
+# ---- the command line: --help, --version, misplaced and mistyped words --------------------
+for c in check equations simulate modes dot emit-c explain; do
+  LOG=$TMP/help_$c.out
+  "$BG" $c --help > "$LOG" 2>&1
+  check "bg $c --help: exit 0 and usage" sh -c "[ $? -eq 0 ] && grep -q '^usage: bg $c' '$LOG'"
+done
+LOG=$TMP/version.out
+"$BG" --version > "$LOG" 2>&1
+check "bg --version: exit 0" sh -c "[ $? -eq 0 ] && grep -q '^bg [0-9]' '$LOG'"
+"$BG" simulate --version > "$LOG" 2>&1
+check "bg simulate --version: exit 0" sh -c "[ $? -eq 0 ] && grep -q '^bg [0-9]' '$LOG'"
+LOG=$TMP/before.err
+"$BG" --json modes "$EX/msd.bg" > /dev/null 2> "$LOG"
+check "an option before the command word: exit 2 with a hint" sh -c "[ $? -eq 2 ] && grep -q 'goes after the command word' '$LOG'"
+LOG=$TMP/typo.err
+"$BG" simulat "$EX/msd.bg" > /dev/null 2> "$LOG"
+check "a mistyped command: did you mean" sh -c "[ $? -eq 2 ] && grep -q \"did you mean 'simulate'\" '$LOG'"
+"$BG" simulate "$EX/msd.bg" --t-edn 1 > /dev/null 2> "$LOG"
+check "a mistyped option: did you mean" sh -c "[ $? -eq 2 ] && grep -q \"did you mean '--t-end'\" '$LOG'"
+"$BG" check "$EX/msd.bg" --json > /dev/null 2> "$LOG"
+check "an option the command does not take: refused" [ $? -eq 2 ]
+
 echo "$PASS passed, $FAIL failed"
 [ "$FAIL" -eq 0 ]

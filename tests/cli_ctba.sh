@@ -87,5 +87,23 @@ printf 'duration 1 s\nspeed 65 km/h\nsteer csv long.csv unit=deg\n' >"$T/long.sc
 "$CTBA" simulate "$T/long.scn" --out "$T/long" --quiet >"$T/out" 2>"$T/err"
 check "scenario CSV with a 1.5 KB line" '[ $? -eq 0 ] && [ -s "$T/long/long.csv" ]'
 
+# ---- the command line: --help, --version, options before the command word, did-you-mean ----
+for c in report kc step-steer simulate modes static equations graph params; do
+  "$CTBA" $c --help >"$T/help.out" 2>&1
+  check "ctba $c --help" '[ $? -eq 0 ] && grep -q "^usage: ctba $c" "$T/help.out"'
+done
+"$CTBA" --version >"$T/out" 2>&1; check "ctba --version" '[ $? -eq 0 ] && grep -q "^ctba [0-9]" "$T/out"'
+"$CTBA" kc --version >"$T/out" 2>&1; check "ctba kc --version" '[ $? -eq 0 ] && grep -q "^ctba [0-9]" "$T/out"'
+"$CTBA" --json static >"$T/static2.json" 2>"$T/err"
+check "a common option before the command word is accepted" '[ $? -eq 0 ] && cmp -s "$T/static.json" "$T/static2.json"'
+"$CTBA" --speed 100 modes >"$T/out" 2>"$T/err"
+check "a command option before the command word: exit 2, hint" '[ $? -eq 2 ] && grep -q "goes after the command word (.*ctba modes --speed" "$T/err"'
+"$CTBA" stati >"$T/out" 2>"$T/err"
+check "a mistyped command: did you mean" '[ $? -eq 2 ] && grep -q "did you mean .static." "$T/err"'
+"$CTBA" modes --sped 100 >"$T/out" 2>"$T/err"
+check "a mistyped option: did you mean" '[ $? -eq 2 ] && grep -q "did you mean .--speed." "$T/err"'
+"$CTBA" static --latex >"$T/out" 2>"$T/err"
+check "an option the command does not take: exit 2" '[ $? -eq 2 ] && grep -q "no option .--latex." "$T/err"'
+
 echo "$pass passed, $fail failed"
 [ "$fail" -eq 0 ]
