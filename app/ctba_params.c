@@ -5,13 +5,15 @@
 ** is a ctba_pstate (value, explicit/derived flags and source location per parameter) plus the
 ** file names those locations point into.  Reading parses line by line into a copy of the
 ** state and commits only when the whole text is good, so a failed read changes nothing.  Each
-** line is `name = number [unit]`: the name is looked up (closest-name suggestion on a miss),
-** the unit is converted to the parameter's SI unit with bg_units_to_si, and the sign rule of
+** line is `name = number [unit]`, read by the shared assignment parser (bg_assign_parse): the
+** name is looked up (closest-name suggestion on a miss), the unit is converted to the
+** parameter's SI unit with bg_units_to_si, and the sign rule of
 ** the table is checked at the value.  Derivations (m_t, k_trb, EI_p, EI_s) are recomputed
 ** after every change; ctba_params_validate then checks consistency and geometry and reports
 ** at the most recent assignment involved, so the message points at what the user changed.
 */
 #include "ctba_params.h"
+#include "bg_cli.h"
 
 #include <ctype.h>
 #include <errno.h>
@@ -112,14 +114,8 @@ struct ctba_params {
 
 static void set_err(ctba_params *p, const char *file, int line, int col, const char *fmt, ...) {
   va_list ap;
-  int n;
-  if (file)
-    n = snprintf(p->errmsg, sizeof p->errmsg, "%s:%d:%d: error: ", file, line, col);
-  else
-    n = snprintf(p->errmsg, sizeof p->errmsg, "error: ");
-  if (n < 0 || (size_t)n >= sizeof p->errmsg) return;
   va_start(ap, fmt);
-  vsnprintf(p->errmsg + n, sizeof p->errmsg - (size_t)n, fmt, ap);
+  bg_cli_verr_at(p->errmsg, sizeof p->errmsg, 0, file, line, col, fmt, ap);
   va_end(ap);
 }
 
@@ -372,172 +368,59 @@ int ctba_params_validate(ctba_params *p) {
 
 /* ---- reading ---- */
 
-static int lower(int c) { return tolower((unsigned char)c); }
-
-/* Case-insensitive edit distance (names are short; longer ones are cut at 63 characters). */
-static int edit_distance(const char *a, const char *b) {
-  int row[64], la = (int)strlen(a), lb = (int)strlen(b), i, j;
-  if (la > 63) la = 63;
-  if (lb > 63) lb = 63;
-  for (j = 0; j <= lb; j++) row[j] = j;
-  for (i = 1; i <= la; i++) {
-    int diag = row[0];
-    row[0] = i;
-    for (j = 1; j <= lb; j++) {
-      int up = row[j];
-      int best = diag + (lower(a[i - 1]) != lower(b[j - 1]));
-      if (row[j] + 1 < best) best = row[j] + 1;
-      if (row[j - 1] + 1 < best) best = row[j - 1] + 1;
-      row[j] = best;
-      diag = up;
-    }
-  }
-  return row[lb];
-}
-
 static const char *closest_name(const char *name) {
-  int i, best = -1, bestd = 1 << 30, len = (int)strlen(name);
-  for (i = 0; i < CTBA_NPARAMS; i++) {
-    int d = edit_distance(name, ctba_param_table[i].name);
-    if (d < bestd) {
-      bestd = d;
-      best = i;
-    }
-  }
-  if (best < 0 || bestd > (len < 6 ? 2 : len / 2)) return NULL;
-  return ctba_param_table[best].name;
+  static const char *names[CTBA_NPARAMS];
+  for (int i = 0; i < CTBA_NPARAMS; i++) names[i] = ctba_param_table[i].name;
+  return bg_cli_closest(name, names, CTBA_NPARAMS);
 }
 
-static int is_name_start(int c) { return isalpha((unsigned char)c) || c == '_'; }
-static int is_name_char(int c) { return isalnum((unsigned char)c) || c == '_'; }
+/* The name of an assignment: a parameter of the table, assigned once per text. */
+typedef struct {
+  const char *file;
+  int lineno;
+  int *seen;
+  int id;
+} name_check;
 
-/* Length of a decimal number at s (sign, digits, point, exponent), 0 if none. */
-static size_t scan_number(const char *s) {
-  size_t i = 0, digits = 0;
-  if (s[i] == '+' || s[i] == '-') i++;
-  while (isdigit((unsigned char)s[i])) i++, digits++;
-  if (s[i] == '.') {
-    i++;
-    while (isdigit((unsigned char)s[i])) i++, digits++;
+static int check_name(void *ud, const bg_assign *a, char *err, size_t errlen) {
+  name_check *nc = ud;
+  nc->id = ctba_param_lookup(a->name);
+  if (nc->id < 0) {
+    const char *sug = closest_name(a->name);
+    if (sug)
+      return bg_cli_err_at(err, errlen, BG_ENAME, nc->file, nc->lineno, a->name_col,
+                           "unknown parameter '%s' (did you mean '%s'?)", a->name, sug);
+    return bg_cli_err_at(err, errlen, BG_ENAME, nc->file, nc->lineno, a->name_col, "unknown parameter '%s'", a->name);
   }
-  if (!digits) return 0;
-  if (s[i] == 'e' || s[i] == 'E') {
-    size_t k = i + 1;
-    if (s[k] == '+' || s[k] == '-') k++;
-    if (isdigit((unsigned char)s[k])) {
-      while (isdigit((unsigned char)s[k])) k++;
-      i = k;
-    }
-  }
-  return i;
+  if (nc->seen && nc->seen[nc->id])
+    return bg_cli_err_at(err, errlen, BG_ENAME, nc->file, nc->lineno, a->name_col,
+                         "duplicate assignment to '%s' (first set at %s:%d)", a->name, nc->file, nc->seen[nc->id]);
+  return 0;
 }
 
 /* Parse one line `name = value [unit] [# comment]` (no newline) into s.  seen[] holds the line
 ** of the first assignment of each parameter in this text (0: none yet), for duplicates. */
 static int parse_line(ctba_params *p, ctba_pstate *s, const char *file, int lineno,
                       const char *line, int *seen) {
-  const char *c = line, *name0, *val0, *unit0, *end;
-  char name[64], numbuf[64], unit[256], uerr[512];
-  size_t n, nl;
-  int id, rc;
-  double v, si;
-  const char *bad;
-
-#define COL(ptr) ((int)((ptr) - line) + 1)
-  while (*c == ' ' || *c == '\t') c++;
-  if (*c == '\0' || *c == '#') return BG_OK;
-  if (!is_name_start(*c)) {
-    set_err(p, file, lineno, COL(c), "expected a parameter name near '%c'", *c);
-    return BG_ESYNTAX;
-  }
-  name0 = c;
-  while (is_name_char(*c)) c++;
-  nl = (size_t)(c - name0);
-  if (nl >= sizeof name) nl = sizeof name - 1;
-  memcpy(name, name0, nl);
-  name[nl] = '\0';
-  id = ctba_param_lookup(name);
-  if (id < 0) {
-    const char *sug = closest_name(name);
-    if (sug)
-      set_err(p, file, lineno, COL(name0), "unknown parameter '%s' (did you mean '%s'?)", name, sug);
-    else
-      set_err(p, file, lineno, COL(name0), "unknown parameter '%s'", name);
-    return BG_ENAME;
-  }
-  if (seen && seen[id]) {
-    set_err(p, file, lineno, COL(name0), "duplicate assignment to '%s' (first set at %s:%d)", name,
-            file, seen[id]);
-    return BG_ENAME;
-  }
-  while (*c == ' ' || *c == '\t') c++;
-  if (*c != '=') {
-    if (*c == '\0' || *c == '#')
-      set_err(p, file, lineno, COL(c), "missing '=' after '%s'", name);
-    else
-      set_err(p, file, lineno, COL(c), "missing '=' after '%s' near '%c'", name, *c);
-    return BG_ESYNTAX;
-  }
-  c++;
-  while (*c == ' ' || *c == '\t') c++;
-  val0 = c;
-  n = scan_number(c);
-  end = c + n;
-  /* the number must end at a blank, a comment, the end, or the start of a unit */
-  if (n == 0 || (c[n - 1] == '0' && (*end == 'x' || *end == 'X')) ||
-      !(*end == '\0' || *end == ' ' || *end == '\t' || *end == '#' || *end == '%' ||
-                  isalpha((unsigned char)*end) || (unsigned char)*end >= 0x80)) {
-    const char *t = c;
-    while (*t && *t != ' ' && *t != '\t' && *t != '#') t++;
-    if (t == c) {
-      set_err(p, file, lineno, COL(c), "expected a number after '=' for '%s'", name);
-    } else {
-      int tl = (int)(t - c);
-      set_err(p, file, lineno, COL(c), "bad number '%.*s' for '%s'", tl > 40 ? 40 : tl, c, name);
-    }
-    return BG_ESYNTAX;
-  }
-  if (n >= sizeof numbuf) {
-    set_err(p, file, lineno, COL(c), "bad number for '%s': too long", name);
-    return BG_ESYNTAX;
-  }
-  memcpy(numbuf, c, n);
-  numbuf[n] = '\0';
-  errno = 0;
-  v = strtod(numbuf, NULL);
-  if (errno == ERANGE && (v == HUGE_VAL || v == -HUGE_VAL)) {
-    set_err(p, file, lineno, COL(c), "bad number '%s' for '%s': out of range", numbuf, name);
-    return BG_ESYNTAX;
-  }
-  c = end;
-  while (*c == ' ' || *c == '\t') c++;
-  unit0 = c;
-  end = c;
-  while (*end && *end != '#') end++;
-  while (end > c && (end[-1] == ' ' || end[-1] == '\t')) end--;
-  n = (size_t)(end - c);
-  if (n >= sizeof unit) {
-    set_err(p, file, lineno, COL(unit0), "unit of '%s' too long", name);
+  name_check nc = {file, lineno, seen, -1};
+  bg_assign a;
+  char uerr[512];
+  double si;
+  int rc = bg_assign_parse(line, file, lineno, &a, check_name, &nc, p->errmsg, sizeof p->errmsg);
+  if (rc <= 0) return rc;
+  int id = nc.id;
+  if (!a.unit[0]) {
+    si = a.value;
+  } else if (bg_units_to_si(a.value, a.unit, info_table()[id].unit, &si, uerr, sizeof uerr)) {
+    set_err(p, file, lineno, a.unit_col, "parameter '%s' (%s, %s): %s", a.name,
+            ctba_param_kind_name(ctba_param_table[id].kind), info_table()[id].unit, uerr);
     return BG_EUNIT;
   }
-  memcpy(unit, c, n);
-  unit[n] = '\0';
-  if (n == 0) {
-    si = v;
-  } else {
-    rc = bg_units_to_si(v, unit, info_table()[id].unit, &si, uerr, sizeof uerr);
-    if (rc) {
-      set_err(p, file, lineno, COL(unit0), "parameter '%s' (%s, %s): %s", name,
-              ctba_param_kind_name(ctba_param_table[id].kind), info_table()[id].unit, uerr);
-      return BG_EUNIT;
-    }
-  }
-  bad = sign_violation(id, si);
+  const char *bad = sign_violation(id, si);
   if (bad) {
     char vb[32];
     fmt_msg(vb, sizeof vb, si);
-    set_err(p, file, lineno, COL(val0), "%s must be %s (got %s %s)", name, bad, vb,
-            info_table()[id].unit);
+    set_err(p, file, lineno, a.value_col, "%s must be %s (got %s %s)", a.name, bad, vb, info_table()[id].unit);
     return BG_EVALUE;
   }
   if (seen) seen[id] = lineno;
@@ -545,10 +428,9 @@ static int parse_line(ctba_params *p, ctba_pstate *s, const char *file, int line
   s->expl[id] = 1;
   s->loc[id].file = file;
   s->loc[id].line = lineno;
-  s->loc[id].col = COL(val0);
+  s->loc[id].col = a.value_col;
   s->loc[id].seq = ++p->seq;
   return BG_OK;
-#undef COL
 }
 
 /* Parse a whole text; commit to p only if every line is good. */
