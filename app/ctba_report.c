@@ -387,23 +387,9 @@ static const char *kc_caption(ctba_kc_test t) {
   }
 }
 
-static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir, char *err, size_t errlen) {
-  ctba_report *r = ctba_report_new("CTBA vehicle report: K&C, step steer, modes");
-  if (!r) return BG_ENOMEM;
-  char a[64], b[64], c[64], e[64], buf[2048];
-  ctba_report_paragraph(r, "K&C suite on the rig (body clamped, quasi-static), ISO 7401 step steer on the road, "
-                           "and the natural modes in straight running, for the parameter set listed at the end. "
-                           "Sign conventions: toe-in, camber top-out and left turn positive (the model description "
-                           "in the ctba documentation, docs/model.md in the source tree).");
-  provenance(ctx, buf, sizeof buf);
-  ctba_report_paragraph(r, buf);
-  /* K&C */
-  ctba_report_section(r, "Kinematics and compliance");
-  ctba_report_paragraph(r, "The results are slopes at the design position: the rig linearises the arm kinematics "
-                           "(swing = 0), so each curve is a straight line and each metric is its least-squares slope "
-                           "over the load range. Slopes that are zero to round-off (below 1e-9 of the test's largest "
-                           "toe or camber over the load range) are shown as 0. Metric definitions: the K&C "
-                           "description in the ctba documentation (docs/kc.md in the source tree).");
+/* The K&C section's tables, figures and links, one test after another. */
+static void html_kc(ctba_report *r, const report_data *d) {
+  char a[64], b[64], buf[2048];
   int long_note = 0;
   for (int t = 0; t < d->nkc; t++) {
     const ctba_kc_result *k = &d->kc[t];
@@ -448,67 +434,72 @@ static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir
       ctba_report_link(r, buf, NULL);
     }
   }
-  ctba_report_link(r, "kc.json", "kc.json (K&C metrics and fit ranges)");
-  /* step steer */
-  ctba_report_section(r, "Step steer (ISO 7401)");
+}
+
+/* The ISO 7401 metrics beside the single-track reference, and the reference's own figures. */
+static void html_step_tables(ctba_report *r, const report_data *d) {
+  char a[64], b[64], buf[2048];
+  /* the peak response time means little when the response barely overshoots: marked, not
+  ** dropped (the JSON keeps the number) */
+  double os = ctba_step_metric(&d->step, "yaw_rate_overshoot_pct");
+  int flat = !(os >= PEAK_OVERSHOOT_MIN), flat_ref = !(d->ref.overshoot_pct >= PEAK_OVERSHOOT_MIN);
+  const char *hdr[] = {"metric", "value", "unit", "single-track reference"};
+  ctba_report_table_begin(r, "ISO 7401 metrics", 4, hdr);
+  for (int i = 0; i < d->step.nmetrics; i++) {
+    const ctba_metric *mt = &d->step.metrics[i];
+    int peak = !strcmp(mt->name, "yaw_rate_peak_time_s");
+    fmt(a, sizeof a, mt->value);
+    fmt(b, sizeof b, step_reference(&d->ref, mt));
+    if (peak && flat && isfinite(mt->value)) strncat(a, " *", sizeof a - strlen(a) - 1);
+    if (peak && flat_ref && isfinite(step_reference(&d->ref, mt))) strncat(b, " *", sizeof b - strlen(b) - 1);
+    const char *cells[] = {mt->label[0] ? mt->label : mt->name, a, mt->unit, b};
+    ctba_report_table_row(r, cells);
+  }
+  ctba_report_table_end(r);
+  if (flat || flat_ref) {
+    char which[128];
+    if (flat && flat_ref)
+      snprintf(which, sizeof which, "vehicle %.2g %%, single-track reference %.2g %%", os, d->ref.overshoot_pct);
+    else if (flat)
+      snprintf(which, sizeof which, "vehicle %.2g %%", os);
+    else
+      snprintf(which, sizeof which, "single-track reference %.2g %%", d->ref.overshoot_pct);
+    snprintf(buf, sizeof buf, "* The yaw-rate overshoot is below %g %% (%s): the response approaches its steady "
+             "value almost monotonically, the peak is flat and its time is ill-defined (a small change of the "
+             "run moves it a long way). The number is kept in report.json.", PEAK_OVERSHOOT_MIN, which);
+    ctba_report_paragraph(r, buf);
+  }
+  const char *h2[] = {"single-track quantity", "value", "unit"};
+  ctba_report_table_begin(r, "single-track model", 3, h2);
+  const struct { const char *l; double v; const char *u; } rows[] = {
+      {"understeer gradient K_us", d->ref.K_us_deg_per_g, "deg/g"},
+      {"characteristic speed", d->ref.v_char_kph, "km/h"},
+      {"yaw-rate gain r/delta", d->ref.r_gain, "1/s"},
+      {"steady yaw rate", d->ref.r_ss * 180 / PI, "deg/s"},
+      {"steady lateral acceleration a_y", d->ref.ay_ss, "m/s^2"},
+      {"natural frequency omega_n", d->ref.wn / (2 * PI), "Hz"},
+      {"damping ratio zeta", d->ref.zeta, EMPTY_CELL},
+      {"yaw-rate response time", d->ref.resp_time, "s"},
+      {"yaw-rate peak response time", d->ref.peak_time, "s"},
+      {"yaw-rate overshoot", d->ref.overshoot_pct, "%"},
+  };
+  for (size_t i = 0; i < sizeof rows / sizeof rows[0]; i++) {
+    fmt(a, sizeof a, rows[i].v);
+    if (i == 8 && flat_ref && isfinite(rows[i].v)) strncat(a, " *", sizeof a - strlen(a) - 1);
+    const char *cells[] = {rows[i].l, a, rows[i].u};
+    ctba_report_table_row(r, cells);
+  }
+  ctba_report_table_end(r);
+}
+
+static void html_step(ctba_report *r, const report_data *d) {
+  char buf[2048];
   snprintf(buf, sizeof buf, "%g km/h, %g deg front road-wheel step, ramp %g s starting at %g s. Reference: the "
            "linear single-track model from the same parameters (wheelbase a + b + L_T = %.3f m, axle "
            "cornering stiffnesses 2 C_alpha), which ignores roll, compliance steer and load transfer.",
            d->so.speed_kph, d->so.steer_deg, d->so.ramp_s, d->so.t_step_s, d->ref.L);
   ctba_report_paragraph(r, buf);
-  {
-    /* the peak response time means little when the response barely overshoots: marked, not
-    ** dropped (the JSON keeps the number) */
-    double os = ctba_step_metric(&d->step, "yaw_rate_overshoot_pct");
-    int flat = !(os >= PEAK_OVERSHOOT_MIN), flat_ref = !(d->ref.overshoot_pct >= PEAK_OVERSHOOT_MIN);
-    const char *hdr[] = {"metric", "value", "unit", "single-track reference"};
-    ctba_report_table_begin(r, "ISO 7401 metrics", 4, hdr);
-    for (int i = 0; i < d->step.nmetrics; i++) {
-      const ctba_metric *mt = &d->step.metrics[i];
-      int peak = !strcmp(mt->name, "yaw_rate_peak_time_s");
-      fmt(a, sizeof a, mt->value);
-      fmt(b, sizeof b, step_reference(&d->ref, mt));
-      if (peak && flat && isfinite(mt->value)) strncat(a, " *", sizeof a - strlen(a) - 1);
-      if (peak && flat_ref && isfinite(step_reference(&d->ref, mt))) strncat(b, " *", sizeof b - strlen(b) - 1);
-      const char *cells[] = {mt->label[0] ? mt->label : mt->name, a, mt->unit, b};
-      ctba_report_table_row(r, cells);
-    }
-    ctba_report_table_end(r);
-    if (flat || flat_ref) {
-      char which[128];
-      if (flat && flat_ref)
-        snprintf(which, sizeof which, "vehicle %.2g %%, single-track reference %.2g %%", os, d->ref.overshoot_pct);
-      else if (flat)
-        snprintf(which, sizeof which, "vehicle %.2g %%", os);
-      else
-        snprintf(which, sizeof which, "single-track reference %.2g %%", d->ref.overshoot_pct);
-      snprintf(buf, sizeof buf, "* The yaw-rate overshoot is below %g %% (%s): the response approaches its steady "
-               "value almost monotonically, the peak is flat and its time is ill-defined (a small change of the "
-               "run moves it a long way). The number is kept in report.json.", PEAK_OVERSHOOT_MIN, which);
-      ctba_report_paragraph(r, buf);
-    }
-    const char *h2[] = {"single-track quantity", "value", "unit"};
-    ctba_report_table_begin(r, "single-track model", 3, h2);
-    const struct { const char *l; double v; const char *u; } rows[] = {
-        {"understeer gradient K_us", d->ref.K_us_deg_per_g, "deg/g"},
-        {"characteristic speed", d->ref.v_char_kph, "km/h"},
-        {"yaw-rate gain r/delta", d->ref.r_gain, "1/s"},
-        {"steady yaw rate", d->ref.r_ss * 180 / PI, "deg/s"},
-        {"steady lateral acceleration a_y", d->ref.ay_ss, "m/s^2"},
-        {"natural frequency omega_n", d->ref.wn / (2 * PI), "Hz"},
-        {"damping ratio zeta", d->ref.zeta, EMPTY_CELL},
-        {"yaw-rate response time", d->ref.resp_time, "s"},
-        {"yaw-rate peak response time", d->ref.peak_time, "s"},
-        {"yaw-rate overshoot", d->ref.overshoot_pct, "%"},
-    };
-    for (size_t i = 0; i < sizeof rows / sizeof rows[0]; i++) {
-      fmt(a, sizeof a, rows[i].v);
-      if (i == 8 && flat_ref && isfinite(rows[i].v)) strncat(a, " *", sizeof a - strlen(a) - 1);
-      const char *cells[] = {rows[i].l, a, rows[i].u};
-      ctba_report_table_row(r, cells);
-    }
-    ctba_report_table_end(r);
-  }
+  html_step_tables(r, d);
   snprintf(buf, sizeof buf, "Step steer %g deg at %g km/h: steering input, yaw rate, lateral acceleration, forward "
            "speed, sideslip, body roll, rear toe and rear camber vs time", d->so.steer_deg, d->so.speed_kph);
   ctba_report_image(r, "step_steer.png", buf);
@@ -519,8 +510,10 @@ static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir
   ctba_report_link(r, "step_steer.mat", NULL);
   ctba_report_link(r, "step_steer.svg", NULL);
   ctba_report_link(r, "step_steer_tyres.svg", NULL);
-  /* modes */
-  ctba_report_section(r, "Modes");
+}
+
+static void html_modes(ctba_report *r, const report_data *d) {
+  char a[64], b[64], c[64], e[64], buf[2048];
   snprintf(buf, sizeof buf, "Eigenvalues of the vehicle linearised in straight running at %g km/h; each conjugate "
            "pair once. A mode is named by the motion that holds most of its kinetic energy; \"in phase\" is the "
            "left/right mirror-symmetric motion (both wheels up, both cambers top-out), \"anti-phase\" the "
@@ -548,9 +541,9 @@ static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir
     }
     ctba_report_table_end(r);
   }
-  ctba_report_link(r, "modes.csv", "modes.csv (every eigenvalue, zero ones included)");
-  /* parameters */
-  ctba_report_section(r, "Parameter set");
+}
+
+static void html_params(ctba_report *r, const ctba_ctx *ctx) {
   {
     const char *hdr[] = {"name", "value (SI)", "unit", "meaning", "origin"};
     ctba_report_table_begin(r, "parameters", 5, hdr);
@@ -567,6 +560,33 @@ static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir
     }
     ctba_report_table_end(r);
   }
+}
+
+static int write_html(const ctba_ctx *ctx, const report_data *d, const char *dir, char *err, size_t errlen) {
+  ctba_report *r = ctba_report_new("CTBA vehicle report: K&C, step steer, modes");
+  if (!r) return BG_ENOMEM;
+  char buf[2048];
+  ctba_report_paragraph(r, "K&C suite on the rig (body clamped, quasi-static), ISO 7401 step steer on the road, "
+                           "and the natural modes in straight running, for the parameter set listed at the end. "
+                           "Sign conventions: toe-in, camber top-out and left turn positive (the model description "
+                           "in the ctba documentation, docs/model.md in the source tree).");
+  provenance(ctx, buf, sizeof buf);
+  ctba_report_paragraph(r, buf);
+  ctba_report_section(r, "Kinematics and compliance");
+  ctba_report_paragraph(r, "The results are slopes at the design position: the rig linearises the arm kinematics "
+                           "(swing = 0), so each curve is a straight line and each metric is its least-squares slope "
+                           "over the load range. Slopes that are zero to round-off (below 1e-9 of the test's largest "
+                           "toe or camber over the load range) are shown as 0. Metric definitions: the K&C "
+                           "description in the ctba documentation (docs/kc.md in the source tree).");
+  html_kc(r, d);
+  ctba_report_link(r, "kc.json", "kc.json (K&C metrics and fit ranges)");
+  ctba_report_section(r, "Step steer (ISO 7401)");
+  html_step(r, d);
+  ctba_report_section(r, "Modes");
+  html_modes(r, d);
+  ctba_report_link(r, "modes.csv", "modes.csv (every eigenvalue, zero ones included)");
+  ctba_report_section(r, "Parameter set");
+  html_params(r, ctx);
   ctba_report_section(r, "Data files");
   ctba_report_link(r, "report.json", "report.json (all metrics)");
   ctba_report_link(r, "kc.json", "kc.json (K&C metrics and fit ranges)");
