@@ -88,12 +88,43 @@ foreach(src ${TEST_SOURCES})
   add_test(NAME ${name} COMMAND ${name} WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
   set_tests_properties(${name} PROPERTIES TIMEOUT 600)
 endforeach()
+# The application builds with only the public headers; the libraries export only what they declare.
+add_test(NAME app_public_headers COMMAND sh ${CMAKE_SOURCE_DIR}/scripts/check-app-headers.sh ${CMAKE_C_COMPILER}
+         ${CMAKE_SOURCE_DIR} ${PLPLOT_INCLUDE_DIRS} ${MATIO_INCLUDE_DIRS} ${JANSSON_INCLUDE_DIRS} ${UDUNITS_INCLUDE_DIRS})
+add_test(NAME exports COMMAND sh ${CMAKE_SOURCE_DIR}/scripts/check-exports.sh $<TARGET_FILE:bgengine>
+         $<TARGET_FILE:bgcli> ${CMAKE_SOURCE_DIR}/include)
 file(GLOB TEST_SCRIPTS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/cli_*.sh)
 foreach(src ${TEST_SCRIPTS})
   get_filename_component(name ${src} NAME_WE)
   add_test(NAME ${name} COMMAND sh ${src} $<TARGET_FILE:bg> $<TARGET_FILE:ctba> ${CMAKE_SOURCE_DIR}
            WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
 endforeach()
+
+# ---- install: the commands, the libraries, the public headers, man pages from --help ---------
+include(GNUInstallDirs)
+install(TARGETS bg ctba RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS bgengine bgcli ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(FILES ${CMAKE_SOURCE_DIR}/include/bg.h ${CMAKE_SOURCE_DIR}/include/bg_cli.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+find_program(HELP2MAN help2man)
+if(HELP2MAN)
+  foreach(cmd bg ctba)
+    if(cmd STREQUAL "bg")
+      set(what "the bond-graph engine: causality, state equations, simulation, modes")
+    else()
+      set(what "K&C and handling of a twist-beam rear axle vehicle from its bond graph")
+    endif()
+    add_custom_command(OUTPUT ${CMAKE_BINARY_DIR}/${cmd}.1
+      COMMAND ${HELP2MAN} --no-info --no-discard-stderr "--name=${what}" --output=${CMAKE_BINARY_DIR}/${cmd}.1
+              $<TARGET_FILE:${cmd}>
+      DEPENDS ${cmd} COMMENT "Man page ${cmd}.1 from ${cmd} --help" VERBATIM)
+    list(APPEND MAN_PAGES ${CMAKE_BINARY_DIR}/${cmd}.1)
+  endforeach()
+  add_custom_target(man ALL DEPENDS ${MAN_PAGES})
+  install(FILES ${MAN_PAGES} DESTINATION ${CMAKE_INSTALL_MANDIR}/man1)
+else()
+  message(STATUS "help2man not found: no man pages")
+endif()
 
 # ---- benchmarks ------------------------------------------------------------------------
 file(GLOB BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/bench/bench_*.c)

@@ -4,8 +4,9 @@ BUILD ?= build
 JOBS  ?= 2
 OUT   ?= ctba-report
 FUZZ_SECONDS ?= 60
+PREFIX ?= /usr/local
 
-.PHONY: all deps build run test valgrind asan fuzz bench clean
+.PHONY: all deps build run test valgrind asan fuzz bench install clean
 
 all: build
 
@@ -41,6 +42,10 @@ fuzz: deps
 	  -artifact_prefix=$(BUILD)-fuzz/ $(BUILD)-fuzz/corpus examples model >/dev/null 2>$(BUILD)-fuzz/fuzz.log \
 	  || (tail -40 $(BUILD)-fuzz/fuzz.log; exit 1)
 	@echo "fuzz: the parser ran $(FUZZ_SECONDS) s without a failure"
+
+# bg, ctba, the libraries (libbg.a, libbgcli.a), include/bg.h, include/bg_cli.h and the man pages
+install: build
+	@cmake --install $(BUILD) --prefix $(PREFIX)
 
 bench: build
 	@sh bench/run.sh $(BUILD)
