@@ -62,6 +62,7 @@ int ctba_build(const ctba_ctx *ctx, const char *top, bg_model **out, char *err, 
     return BG_ENOMEM;
   }
   int rc = 0;
+  if (ctx && ctx->params) bg_model_set_units(m, ctba_params_units(ctx->params));
   if (ctx && ctx->model_dir) {
     char path[4096];
     snprintf(path, sizeof path, "%s/%s", ctx->model_dir, top);

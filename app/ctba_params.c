@@ -105,6 +105,7 @@ typedef struct {
 } ctba_pstate;
 
 struct ctba_params {
+  bg_units *units;    /* for the units of files and --set, and shared with the models built */
   ctba_pstate st;
   long seq;
   char **files;       /* names that locations point into, owned */
@@ -125,6 +126,10 @@ ctba_params *ctba_params_new(void) {
   ctba_params *p = bg_calloc(1, sizeof *p);
   int i;
   if (!p) return NULL;
+  if (bg_units_new(&p->units, NULL, 0)) {
+    bg_free(p);
+    return NULL;
+  }
   for (i = 0; i < CTBA_NPARAMS; i++) p->st.v[i] = ctba_param_table[i].def;
   derive(&p->st);
   return p;
@@ -137,6 +142,7 @@ void ctba_params_free(ctba_params **pp) {
   p = *pp;
   for (i = 0; i < p->nfiles; i++) bg_free(p->files[i]);
   bg_free(p->files);
+  bg_units_free(&p->units);
   bg_free(p);
   *pp = NULL;
 }
@@ -411,7 +417,7 @@ static int parse_line(ctba_params *p, ctba_pstate *s, const char *file, int line
   int id = nc.id;
   if (!a.unit[0]) {
     si = a.value;
-  } else if (bg_units_to_si(a.value, a.unit, info_table()[id].unit, &si, uerr, sizeof uerr)) {
+  } else if (bg_units_to_si(p->units, a.value, a.unit, info_table()[id].unit, &si, uerr, sizeof uerr)) {
     set_err(p, file, lineno, a.unit_col, "parameter '%s' (%s, %s): %s", a.name,
             ctba_param_kind_name(ctba_param_table[id].kind), info_table()[id].unit, uerr);
     return BG_EUNIT;
@@ -572,6 +578,8 @@ int ctba_params_set(ctba_params *p, int id, double si) {
 }
 
 /* ---- access ---- */
+
+bg_units *ctba_params_units(const ctba_params *p) { return p ? p->units : NULL; }
 
 double ctba_params_get(const ctba_params *p, int id) {
   if (!p || id < 0 || id >= CTBA_NPARAMS) return NAN;

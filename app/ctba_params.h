@@ -213,9 +213,13 @@ const char *ctba_param_section_title(ctba_param_section section);
 
 typedef struct ctba_params ctba_params;
 
-/* A set with every default.  NULL when out of memory.  Free with ctba_params_free. */
+/* A set with every default.  NULL when out of memory or when udunits' database cannot be read.  Free with ctba_params_free. */
 ctba_params *ctba_params_new(void);
 void ctba_params_free(ctba_params **p);      /* accepts NULL; clears *p */
+/* The set's unit system (made with the set, NULL when out of memory or udunits' database cannot
+** be read, when ctba_params_new fails too): it converts the units of files and --set, and the
+** compositions built for the set share it. */
+bg_units *ctba_params_units(const ctba_params *p);
 /* Last error, "FILE:LINE:COL: error: MESSAGE" (or "error: MESSAGE" with no location); "" if
 ** none.  Owned by the set, valid until the next call on it. */
 const char *ctba_params_errmsg(const ctba_params *p);

@@ -61,6 +61,7 @@ static int find_range(const char *test_key, const char *metric) {
 typedef struct {
   double L, K_us, K_us_deg_per_g, v_char_kph, r_gain, ay_gain, r_ss, ay_ss, wn, zeta;
   double resp_time, peak_time, overshoot_pct;
+  bg_units *units;           /* the parameter set's, for the display units of the metrics */
 } bicycle_ref;
 
 static double P(const ctba_params *p, int id) { return ctba_params_get(p, id); }
@@ -68,6 +69,7 @@ static double P(const ctba_params *p, int id) { return ctba_params_get(p, id); }
 /* Closed forms of vehicle-data.md, and the yaw-rate ISO times from an RK4 run of the linear
 ** model through the same steering ramp as the step steer. */
 static void bicycle_reference(const ctba_params *p, const ctba_step_opts *o, bicycle_ref *r) {
+  r->units = ctba_params_units(p);
   double m = P(p, CTBA_P_M_T), J = P(p, CTBA_P_J_Z), a = P(p, CTBA_P_A);
   double L = a + P(p, CTBA_P_B) + P(p, CTBA_P_L_T), b = L - a, g = P(p, CTBA_P_G);
   double Cf = 2 * P(p, CTBA_P_C_ALPHA_F), Cr = 2 * P(p, CTBA_P_C_ALPHA_R), u = o->speed_kph / 3.6;
@@ -165,7 +167,7 @@ static double step_reference(const bicycle_ref *r, const ctba_metric *mt) {
     }
     double out;
     char err[128];
-    if (bg_units_from_si(v * per, unit, &out, err, sizeof err) == 0) return out;
+    if (bg_units_from_si(r->units, v * per, unit, &out, err, sizeof err) == 0) return out;
     return NAN;
   }
   return NAN;

@@ -60,6 +60,7 @@ typedef struct {
   int line;
   char *err;
   size_t errlen;
+  bg_units *units;             /* for the units of the file, made for the load */
 } scn_loc;
 
 typedef struct {
@@ -95,7 +96,7 @@ static int scn_quantity(const scn_loc *L, const scn_tok *tok, const scn_tok *uni
     return 0;
   }
   char uerr[256];
-  if (bg_units_to_si(x, unit, si_unit, v, uerr, sizeof uerr))
+  if (bg_units_to_si(L->units, x, unit, si_unit, v, uerr, sizeof uerr))
     return scn_error(L, *end ? tok->col + (int)(end - tok->text) : unit_tok->col, BG_EUNIT, "%s: bad unit '%s': %s", what,
                      unit, uerr);
   return 0;
@@ -252,7 +253,7 @@ static int scn_csv_term(ctba_scenario *s, const scn_loc *L, const scn_tok *tk, i
   if (iu >= 0) {
     const char *u = strchr(tk[iu].text, '=') + 1;
     char uerr[256];
-    if (bg_units_to_si(1.0, u, si, &scale, uerr, sizeof uerr))
+    if (bg_units_to_si(L->units, 1.0, u, si, &scale, uerr, sizeof uerr))
       return scn_error(L, tk[iu].col + (int)(u - tk[iu].text), BG_EUNIT, "bad unit '%s' (want %s): %s", u, si, uerr);
   } else if (is_steer)
     scale = 1 / DEG;
@@ -455,7 +456,13 @@ int ctba_scenario_load(const char *path, ctba_scenario **out, char *err, size_t 
   s->dt = 0.005;
   s->speed = 65 / KPH;
   s->hold = 1;
-  scn_loc L = {path, 0, err, errlen};
+  scn_loc L = {path, 0, err, errlen, NULL};
+  if ((rc = bg_units_new(&L.units, err, errlen))) {
+    ctba_scenario_free(&s);
+    bg_free(tk);
+    bg_lines_close(&lr);
+    return rc;
+  }
   const char *text;
   size_t len;
   int got, have_dur = 0, have_speed = 0, have_out = 0, nt;
@@ -484,6 +491,7 @@ int ctba_scenario_load(const char *path, ctba_scenario **out, char *err, size_t 
   bg_free(line);
   bg_free(tk);
   bg_lines_close(&lr);
+  bg_units_free(&L.units);
   if (!rc && s->dt > s->duration)
     rc = bg_cli_err(err, errlen, BG_EVALUE, "%s: error: output interval longer than the duration", path);
   if (rc) {

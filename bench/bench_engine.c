@@ -141,12 +141,17 @@ static bg_model *build(const char *name, const char *text) {
 }
 
 /* Median wall time (s) of load_string + compile over runs. */
+/* Every compile shares one unit system, as a program that compiles many models does
+** (bg_model_set_units): reading udunits' database is not part of a compile. */
 static double time_compile(const char *name, const char *text, int runs) {
   double *t = malloc((size_t)runs * sizeof *t);
+  static bg_units *units;
   if (!t) die("out of memory", NULL);
+  if (!units && bg_units_new(&units, NULL, 0)) die("bg_units_new", NULL);
   for (int r = 0; r < runs; r++) {
     bg_model *m = bg_model_new();
     if (!m) die("bg_model_new", NULL);
+    bg_model_set_units(m, units);
     double t0 = now_s();
     if (bg_model_load_string(m, name, text, 1) != BG_OK) die("load", m);
     if (bg_model_compile(m) != BG_OK) die("compile", m);

@@ -269,13 +269,13 @@ int bg_assign_parse(const char *line, const char *file, int lineno, bg_assign *a
 #undef COL
 }
 
-int bg_assign_si(const bg_assign *a, const char *declared, double *si, char *uerr, size_t uerrlen) {
+int bg_assign_si(bg_units *u, const bg_assign *a, const char *declared, double *si, char *uerr, size_t uerrlen) {
   double check;
   if (!a->unit[0]) {
     *si = a->value;
     return 0;
   }
-  if (declared && *declared && bg_units_to_si(a->value, a->unit, declared, &check, uerr, uerrlen))
+  if (declared && *declared && bg_units_to_si(u, a->value, a->unit, declared, &check, uerr, uerrlen))
     return BG_EUNIT;
-  return bg_units_to_si(a->value, a->unit, NULL, si, uerr, uerrlen) ? BG_EUNIT : 0;
+  return bg_units_to_si(u, a->value, a->unit, NULL, si, uerr, uerrlen) ? BG_EUNIT : 0;
 }

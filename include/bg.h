@@ -197,13 +197,25 @@ BG_API long bg_mem_fail_after(long n);
 
 /* ---- units ----------------------------------------------------------------------------- */
 
+/* A unit system: udunits2's database (read when the context is made, which takes some
+** milliseconds) with the aliases "deg" and "kph", and a cache of converters.  A model makes its
+** own the first time it converts a unit; a program that compiles many models shares one with
+** bg_model_set_units (before loading; the model does not own it, and it must outlive the
+** model).  One thread at a time.  bg_units_new: BG_ENOMEM, or BG_EUNIT when the database
+** cannot be read (reason in err); free with bg_units_free (accepts NULL, clears *u). */
+typedef struct bg_units bg_units;
+BG_API int bg_units_new(bg_units **u, char *err, size_t errlen);
+BG_API void bg_units_free(bg_units **u);
+BG_API int bg_model_set_units(bg_model *m, bg_units *u);
+
 /* Convert value given in unit (udunits2 syntax: "kN/m", "N mm/deg", "km/h") to SI.  If
-** si_unit is not NULL the unit must be convertible to it (same dimension).  On failure returns
-** BG_EUNIT and writes a reason to err. */
-BG_API int bg_units_to_si(double value, const char *unit, const char *si_unit, double *si,
+** si_unit is not NULL the unit must be convertible to it (same dimension) and the value is
+** converted to si_unit.  On failure returns BG_EUNIT and writes a reason to err. */
+BG_API int bg_units_to_si(bg_units *u, double value, const char *unit, const char *si_unit, double *si,
                           char *err, size_t errlen);
 /* Convert an SI value to the given unit (for display). */
-BG_API int bg_units_from_si(double si, const char *unit, double *value, char *err, size_t errlen);
+BG_API int bg_units_from_si(bg_units *u, double si, const char *unit, double *value, char *err,
+                            size_t errlen);
 
 #ifdef __cplusplus
 }

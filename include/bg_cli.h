@@ -134,7 +134,7 @@ BG_API int bg_assign_parse(const char *line, const char *file, int lineno, bg_as
 /* The value in SI.  With declared (a udunits2 unit, such as a parameter's declared unit) the
 ** assignment's unit must have its dimension: "--set V=3kg" on a parameter in volts is BG_EUNIT.
 ** declared NULL or "": any unit.  No unit: the value is taken as SI.  The reason goes to uerr. */
-BG_API int bg_assign_si(const bg_assign *a, const char *declared, double *si, char *uerr,
+BG_API int bg_assign_si(bg_units *u, const bg_assign *a, const char *declared, double *si, char *uerr,
                         size_t uerrlen);
 
 /* ---- JSON ------------------------------------------------------------------------------------ */

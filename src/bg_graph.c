@@ -342,7 +342,10 @@ static int unit_factor(bg_model *m, const char *unit, const bg_loc *loc, double 
   if (!unit || !unit[0]) return 0;
   char err[256];
   double z, one;
-  if (bg_units_to_si(0.0, unit, NULL, &z, err, sizeof err) || bg_units_to_si(1.0, unit, NULL, &one, err, sizeof err))
+  bg_units *u;
+  int rc = bg_model_units_get(m, &u, err, sizeof err);
+  if (rc) return bg_error(m, rc, loc, "%s", err);
+  if (bg_units_to_si(u, 0.0, unit, NULL, &z, err, sizeof err) || bg_units_to_si(u, 1.0, unit, NULL, &one, err, sizeof err))
     return bg_error(m, BG_EUNIT, loc, "bad unit '%s': %s", unit, err);
   *offset = z;
   *factor = one - z;

@@ -267,6 +267,8 @@ typedef struct {
 
 struct bg_model {
   char errmsg[1024];
+  bg_units *units;           /* unit system (bg_units.c): given, or own_units */
+  int own_units;
   bg_source *sources;        /* loaded files, first = top */
   bg_source *top;
   bg_subsys **subs;
@@ -342,5 +344,8 @@ const char *bg_leaf_name(void *ud, bg_op op, int index);
 
 /* vector growth helper: ensure *cap >= need for an array of elem-size items */
 int bg_grow(void **arr, int *cap, int need, size_t elem);
+
+/* The model's unit system, made on first use (bg_units.c): 0, or a status with a reason in err. */
+int bg_model_units_get(bg_model *m, bg_units **u, char *err, size_t errlen);
 
 #endif

@@ -239,6 +239,8 @@ typedef struct {
   int param, input;
 } set_target;
 
+static bg_units *units;   /* the command's unit system, shared with its model */
+
 static int set_name(void *ud, const bg_assign *a, char *err, size_t errlen) {
   set_target *t = ud;
   t->param = bg_model_param_index(t->m, a->name);
@@ -273,7 +275,7 @@ static int apply_set(bg_model *m, const char *s) {
     return 1;
   }
   const char *declared = t.param >= 0 ? bg_model_param_unit(m, t.param) : bg_model_input_unit(m, t.input);
-  if (bg_assign_si(&a, declared, &v, uerr, sizeof uerr)) {
+  if (bg_assign_si(units, &a, declared, &v, uerr, sizeof uerr)) {
     fprintf(stderr, "--set:1:%d: error: bad unit '%s' for '%s': %s\n", a.unit_col, a.unit, a.name, uerr);
     return 1;
   }
@@ -567,14 +569,24 @@ int main(int argc, char **argv) {
   o.t_end = o.dt_out = NAN;
   rc = read_options(cmd, argc - optind, argv + optind, &o);
   if (rc >= 0) return rc;
+  char err[512];
+  if ((rc = bg_units_new(&units, err, sizeof err))) {
+    fprintf(stderr, "bg: error: %s\n", err);
+    return 1;
+  }
   bg_model *m = bg_model_new();
-  if (!m) return out_of_memory();
+  if (!m) {
+    bg_units_free(&units);
+    return out_of_memory();
+  }
+  bg_model_set_units(m, units);
   rc = bg_model_load_file(m, o.file);
   if (!rc) rc = bg_model_compile(m);
   if (cmd->fn == cmd_check && bg_model_print_causality(m, stdout) == 0) {
     /* causality problems are the report itself; other errors stop */
     if (rc) engine_error(m);
     bg_model_free(&m);
+    bg_units_free(&units);
     return rc ? 1 : 0;
   }
   if (rc) {
@@ -584,5 +596,6 @@ int main(int argc, char **argv) {
     if (!rc) rc = cmd->fn(m, &o);
   }
   bg_model_free(&m);
+  bg_units_free(&units);
   return rc;
 }

@@ -48,6 +48,7 @@ const char *bg_model_errmsg(const bg_model *m) { return m ? m->errmsg : "out of 
 void bg_model_free(bg_model **mp) {
   if (!mp || !*mp) return;
   bg_model *m = *mp;
+  if (m->own_units) bg_units_free(&m->units);
   for (bg_source *s = m->sources, *n; s; s = n) {
     n = s->next;
     bg_stmts_free(s->stmts, s->nstmts);

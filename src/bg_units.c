@@ -3,19 +3,21 @@
 **
 ** Model files, parameter files and the command line give quantities as `value unit` with the
 ** unit in udunits2 syntax ("kN/m", "N m/deg", "km/h"); everything inside the engine is SI.
-** The unit system is read once, lazily, from udunits' own XML database, with its messages
-** silenced, and two aliases it lacks are added: "deg" (arc degree) and "kph" (km/h; udunits
-** would otherwise read it as kilo-phot-hour).  Radians are dimensionless in udunits, so
+** A bg_units context holds one unit system, read from udunits' own XML database when the context
+** is made (some milliseconds), with udunits' messages silenced and two aliases it lacks added:
+** "deg" (arc degree) and "kph" (km/h; udunits would otherwise read it as kilo-phot-hour).  A
+** model makes its own context the first time it converts a unit, unless a program shares one
+** with bg_model_set_units (the ctba application makes one per run).  Radians are dimensionless in udunits, so
 ** "N m/deg" and "N m" both convert to "N m/rad".
 **
 ** A conversion is a cv_converter between the parsed unit and a target: si_unit when the caller
 ** names one (after checking that the two are convertible), otherwise the unit's own SI base
 ** form (the product of base units under udunits' scale/offset layer, found with a visitor).
-** Converters are kept in a small round-robin cache keyed by (direction, unit, target), since
-** parsing and converter creation cost far more than the conversion itself.  The system and the
-** cache are released at exit.  Not thread-safe.
+** Converters are kept in the context, in a small round-robin cache keyed by (direction, unit,
+** target), since parsing and converter creation cost far more than the conversion itself.  A
+** context is used by one thread at a time.
 */
-#include "bg.h"
+#include "bg_int.h"
 #include "bg_mem.h"
 
 #include <ctype.h>
@@ -35,10 +37,11 @@ typedef struct {
   cv_converter *cv;
 } units_cache_entry;
 
-static ut_system *units_sys = NULL;
-static int units_load_failed = 0;
-static units_cache_entry units_cache[UNITS_CACHE_SIZE];
-static int units_cache_next = 0;
+struct bg_units {
+  ut_system *sys;
+  units_cache_entry cache[UNITS_CACHE_SIZE];
+  int next;
+};
 
 /* Named quantities for messages, keyed by the SI definition udunits prints (UT_DEFINITION). */
 static const struct { const char *definition, *quantity; } units_quantities[] = {
@@ -71,44 +74,68 @@ static void units_err(char *err, size_t errlen, const char *fmt, ...) {
   va_end(ap);
 }
 
-static void units_cleanup(void) {
-  int i;
-  for (i = 0; i < UNITS_CACHE_SIZE; i++) {
-    units_cache_entry *e = &units_cache[i];
-    if (e->cv) cv_free(e->cv);
-    bg_free(e->unit);
-    bg_free(e->target);
-    memset(e, 0, sizeof *e);
-  }
-  if (units_sys) ut_free_system(units_sys);
-  units_sys = NULL;
-}
-
 /* Map an alias symbol to the unit that `definition` parses to. */
-static void units_alias(const char *symbol, const char *definition) {
-  ut_unit *u = ut_parse(units_sys, definition, UT_ASCII);
+static void units_alias(ut_system *sys, const char *symbol, const char *definition) {
+  ut_unit *u = ut_parse(sys, definition, UT_ASCII);
   if (!u) return;
   ut_map_symbol_to_unit(symbol, UT_ASCII, u);
   ut_free(u);
 }
 
-static ut_system *units_system(char *err, size_t errlen) {
-  if (units_sys) return units_sys;
-  if (units_load_failed) {
-    units_err(err, errlen, "the udunits2 unit database could not be read");
-    return NULL;
+int bg_units_new(bg_units **out, char *err, size_t errlen) {
+  bg_units *u;
+  if (!out) return BG_EARG;
+  *out = NULL;
+  u = bg_calloc(1, sizeof *u);
+  if (!u) {
+    units_err(err, errlen, "out of memory");
+    return BG_ENOMEM;
   }
   ut_set_error_message_handler(ut_ignore);
-  units_sys = ut_read_xml(NULL);
-  if (!units_sys) {
-    units_load_failed = 1;
+  u->sys = ut_read_xml(NULL);
+  if (!u->sys) {
+    bg_free(u);
     units_err(err, errlen, "the udunits2 unit database could not be read (set UDUNITS2_XML_PATH)");
-    return NULL;
+    return BG_EUNIT;
   }
-  units_alias("deg", "degree");
-  units_alias("kph", "km/h");
-  atexit(units_cleanup);
-  return units_sys;
+  units_alias(u->sys, "deg", "degree");
+  units_alias(u->sys, "kph", "km/h");
+  *out = u;
+  return BG_OK;
+}
+
+void bg_units_free(bg_units **up) {
+  bg_units *u;
+  if (!up || !*up) return;
+  u = *up;
+  for (int i = 0; i < UNITS_CACHE_SIZE; i++) {
+    units_cache_entry *e = &u->cache[i];
+    if (e->cv) cv_free(e->cv);
+    bg_free(e->unit);
+    bg_free(e->target);
+  }
+  ut_free_system(u->sys);
+  bg_free(u);
+  *up = NULL;
+}
+
+/* The model's context: the one it was given, or its own, made on first use. */
+int bg_model_units_get(bg_model *m, bg_units **u, char *err, size_t errlen) {
+  int rc;
+  if (!m->units) {
+    if ((rc = bg_units_new(&m->units, err, errlen))) return rc;
+    m->own_units = 1;
+  }
+  *u = m->units;
+  return 0;
+}
+
+int bg_model_set_units(bg_model *m, bg_units *u) {
+  if (!m || !u) return BG_EARG;
+  if (m->own_units) bg_units_free(&m->units);
+  m->units = u;
+  m->own_units = 0;
+  return BG_OK;
 }
 
 /* Copy s without leading and trailing blanks into buf; "" stays "". */
@@ -189,10 +216,10 @@ static const char *units_quantity(const ut_unit *si) {
 
 /* ---- converter cache ---- */
 
-static cv_converter *units_cache_find(int to_si, const char *unit, const char *target) {
+static cv_converter *units_cache_find(const bg_units *U, int to_si, const char *unit, const char *target) {
   int i;
   for (i = 0; i < UNITS_CACHE_SIZE; i++) {
-    const units_cache_entry *e = &units_cache[i];
+    const units_cache_entry *e = &U->cache[i];
     if (e->cv && e->to_si == to_si && strcmp(e->unit, unit) == 0 && strcmp(e->target, target) == 0)
       return e->cv;
   }
@@ -201,9 +228,9 @@ static cv_converter *units_cache_find(int to_si, const char *unit, const char *t
 
 /* Take ownership of cv; if the entry cannot be stored the converter is still returned and the
 ** caller frees it (*owned = 1). */
-static cv_converter *units_cache_put(int to_si, const char *unit, const char *target,
+static cv_converter *units_cache_put(bg_units *U, int to_si, const char *unit, const char *target,
                                      cv_converter *cv, int *owned) {
-  units_cache_entry *e = &units_cache[units_cache_next];
+  units_cache_entry *e = &U->cache[U->next];
   char *u = bg_strdup(unit), *t = bg_strdup(target);
   if (!u || !t) {
     bg_free(u);
@@ -218,13 +245,13 @@ static cv_converter *units_cache_put(int to_si, const char *unit, const char *ta
   e->unit = u;
   e->target = t;
   e->cv = cv;
-  units_cache_next = (units_cache_next + 1) % UNITS_CACHE_SIZE;
+  U->next = (U->next + 1) % UNITS_CACHE_SIZE;
   *owned = 0;
   return cv;
 }
 
 /* Converter between unit and target (si_unit text or "" for the SI base form), either way. */
-static cv_converter *units_converter(int to_si, const char *unit_in, const char *si_unit,
+static cv_converter *units_converter(bg_units *U, int to_si, const char *unit_in, const char *si_unit,
                                      int *owned, char *err, size_t errlen) {
   char unit[UNITS_MAX_STR], target[UNITS_MAX_STR];
   ut_system *sys;
@@ -238,10 +265,9 @@ static cv_converter *units_converter(int to_si, const char *unit_in, const char 
     return NULL;
   }
   if (si_unit && target[0] == '\0') strcpy(target, "1");  /* "" would mean the SI base form */
-  cv = units_cache_find(to_si, unit, target);
+  cv = units_cache_find(U, to_si, unit, target);
   if (cv) return cv;
-  sys = units_system(err, errlen);
-  if (!sys) return NULL;
+  sys = U->sys;
   u = units_parse(sys, unit, err, errlen);
   if (!u) return NULL;
   if (si_unit) {
@@ -278,32 +304,40 @@ static cv_converter *units_converter(int to_si, const char *unit_in, const char 
     units_err(err, errlen, "cannot convert unit '%s'", unit);
     return NULL;
   }
-  return units_cache_put(to_si, unit, target, cv, owned);
+  return units_cache_put(U, to_si, unit, target, cv, owned);
 }
 
-int bg_units_to_si(double value, const char *unit, const char *si_unit, double *si,
+int bg_units_to_si(bg_units *u, double value, const char *unit, const char *si_unit, double *si,
                    char *err, size_t errlen) {
   int owned;
   cv_converter *cv;
+  if (!u) {
+    units_err(err, errlen, "no unit system");
+    return BG_EARG;
+  }
   if (!si) {
     units_err(err, errlen, "no place for the result");
     return BG_EARG;
   }
-  cv = units_converter(1, unit, si_unit, &owned, err, errlen);
+  cv = units_converter(u, 1, unit, si_unit, &owned, err, errlen);
   if (!cv) return BG_EUNIT;
   *si = cv_convert_double(cv, value);
   if (owned) cv_free(cv);
   return BG_OK;
 }
 
-int bg_units_from_si(double si, const char *unit, double *value, char *err, size_t errlen) {
+int bg_units_from_si(bg_units *u, double si, const char *unit, double *value, char *err, size_t errlen) {
   int owned;
   cv_converter *cv;
+  if (!u) {
+    units_err(err, errlen, "no unit system");
+    return BG_EARG;
+  }
   if (!value) {
     units_err(err, errlen, "no place for the result");
     return BG_EARG;
   }
-  cv = units_converter(0, unit, NULL, &owned, err, errlen);
+  cv = units_converter(u, 0, unit, NULL, &owned, err, errlen);
   if (!cv) return BG_EUNIT;
   *value = cv_convert_double(cv, si);
   if (owned) cv_free(cv);

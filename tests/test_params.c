@@ -84,10 +84,17 @@ static void expect_set_error(const char *assignment, int col, const char *want) 
   ctba_params_free(&p);
 }
 
+/* One unit system for the unit tests, made on first use (the process frees it at exit). */
+static bg_units *U(void) {
+  static bg_units *u;
+  if (!u) assert_int_equal(bg_units_new(&u, NULL, 0), BG_OK);
+  return u;
+}
+
 static double to_si(double v, const char *unit, const char *si_unit) {
   char err[256];
   double si = NAN;
-  int rc = bg_units_to_si(v, unit, si_unit, &si, err, sizeof err);
+  int rc = bg_units_to_si(U(), v, unit, si_unit, &si, err, sizeof err);
   if (rc != BG_OK) fail_msg("%g %s -> %s: %s", v, unit, si_unit ? si_unit : "SI", err);
   return si;
 }
@@ -122,11 +129,11 @@ static void test_units_convert(void **state) {
   /* cached converters give the same answer */
   assert_near(to_si(21.9, "kN/m", "N/m"), 21900.0, 1e-9);
 
-  assert_int_equal(bg_units_from_si(65.0 / 3.6, "km/h", &v, err, sizeof err), BG_OK);
+  assert_int_equal(bg_units_from_si(U(), 65.0 / 3.6, "km/h", &v, err, sizeof err), BG_OK);
   assert_near(v, 65.0, 1e-12);
-  assert_int_equal(bg_units_from_si(0.0523598776, "deg", &v, err, sizeof err), BG_OK);
+  assert_int_equal(bg_units_from_si(U(), 0.0523598776, "deg", &v, err, sizeof err), BG_OK);
   assert_near(v, 3.0, 1e-8);
-  assert_int_equal(bg_units_from_si(21900.0, "kN/m", &v, err, sizeof err), BG_OK);
+  assert_int_equal(bg_units_from_si(U(), 21900.0, "kN/m", &v, err, sizeof err), BG_OK);
   assert_near(v, 21.9, 1e-12);
 }
 
@@ -134,19 +141,19 @@ static void test_units_refused(void **state) {
   char err[256];
   double v = 0;
   (void)state;
-  assert_int_equal(bg_units_to_si(1.0, "kg", "N/m", &v, err, sizeof err), BG_EUNIT);
+  assert_int_equal(bg_units_to_si(U(), 1.0, "kg", "N/m", &v, err, sizeof err), BG_EUNIT);
   assert_string_equal(err, "unit 'kg' is not a stiffness: expected a unit convertible to N/m");
-  assert_int_equal(bg_units_to_si(1.0, "N/m", "N m/rad", &v, err, sizeof err), BG_EUNIT);
+  assert_int_equal(bg_units_to_si(U(), 1.0, "N/m", "N m/rad", &v, err, sizeof err), BG_EUNIT);
   assert_non_null(strstr(err, "not a rotational stiffness"));
-  assert_int_equal(bg_units_to_si(1.0, "m", "", &v, err, sizeof err), BG_EUNIT);
+  assert_int_equal(bg_units_to_si(U(), 1.0, "m", "", &v, err, sizeof err), BG_EUNIT);
   assert_non_null(strstr(err, "expected a unit convertible to 1"));
-  assert_int_equal(bg_units_to_si(1.0, "furlongs_per_blob", "m", &v, err, sizeof err), BG_EUNIT);
+  assert_int_equal(bg_units_to_si(U(), 1.0, "furlongs_per_blob", "m", &v, err, sizeof err), BG_EUNIT);
   assert_non_null(strstr(err, "cannot parse unit 'furlongs_per_blob'"));
-  assert_int_equal(bg_units_to_si(1.0, "kN//m", "N/m", &v, err, sizeof err), BG_EUNIT);
+  assert_int_equal(bg_units_to_si(U(), 1.0, "kN//m", "N/m", &v, err, sizeof err), BG_EUNIT);
   assert_non_null(strstr(err, "cannot parse unit"));
-  assert_int_equal(bg_units_from_si(1.0, "nonsense_unit", &v, err, sizeof err), BG_EUNIT);
+  assert_int_equal(bg_units_from_si(U(), 1.0, "nonsense_unit", &v, err, sizeof err), BG_EUNIT);
   /* an unnamed dimension still gets a clear message */
-  assert_int_equal(bg_units_to_si(1.0, "kg", "m^3/s", &v, err, sizeof err), BG_EUNIT);
+  assert_int_equal(bg_units_to_si(U(), 1.0, "kg", "m^3/s", &v, err, sizeof err), BG_EUNIT);
   assert_non_null(strstr(err, "wrong dimension: expected a unit convertible to m^3/s"));
 }
 
