@@ -2,15 +2,22 @@
 ** ctba.h -- the CTBA application layer: the paper's vehicle as bond-graph files compiled by the
 ** engine (bg.h), and the tests engineers run on it.
 **
-**   ctba_vehicle.c   build a composition (vehicle.bg on the road, rig.bg on the K&C rig) from
+**   ctba_params.c    the parameter set (ctba_params.h): table, reader, derivations, writer
+**   ctba_build.c     build a composition (vehicle.bg on the road, rig.bg on the K&C rig) from
 **                    the embedded model files or a folder, with a parameter set pushed in
-**   ctba_kc.c        SPMD kinematics & compliance tests (bump, roll, lateral, brake lock)
-**   ctba_dyn.c       step steer (ISO 7401 metrics) and scenario simulation
+**   ctba_kc.c        SPMD kinematics & compliance tests on the rig (bump, roll, lateral, brake)
+**   ctba_kc_write.c  K&C measured data, comparison, curves, plots, JSON, table, `ctba kc`
+**   ctba_dyn.c       the handling run, ISO 7401 analysis, the step steer (ctba_dyn.h inside)
+**   ctba_scenario.c  scenario files and `ctba simulate`
+**   ctba_dyn_write.c time histories written: CSV, .mat, figures, JSON
+**   ctba_modes.c     eigenvalues named by motion, `ctba modes`
 **   ctba_report.c    the report: K&C + step steer + modes in one folder
-**   ctba_main.c      the `ctba` command
-** Every command takes the common options parsed by ctba_ctx_parse().  Status codes are the
-** engine's (bg_status); messages go into the caller's buffer.  Nothing here writes state
-** equations by hand: the equations of every composition come out of the engine.
+**   ctba_cmd.c       the commands static, equations, graph, params and step-steer
+**   ctba_main.c      the `ctba` command line (getopt_long), the common options into ctba_ctx
+**   ctba_table.c ctba_mat.c ctba_plot.c ctba_html.c ctba_progress.c   the outputs (ctba_out.h)
+** The application includes only the public headers (bg.h, bg_cli.h) and its own.  Status
+** codes are the engine's (bg_status); messages go into the caller's buffer.  Nothing here
+** writes state equations by hand: the equations of every composition come out of the engine.
 */
 #ifndef CTBA_H
 #define CTBA_H

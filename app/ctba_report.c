@@ -69,12 +69,12 @@ static double P(const ctba_params *p, int id) { return ctba_params_get(p, id); }
 /* Closed forms of vehicle-data.md, and the yaw-rate ISO times from an RK4 run of the linear
 ** model through the same steering ramp as the step steer. */
 static void bicycle_reference(const ctba_params *p, const ctba_step_opts *o, bicycle_ref *r) {
-  r->units = ctba_params_units(p);
   double m = P(p, CTBA_P_M_T), J = P(p, CTBA_P_J_Z), a = P(p, CTBA_P_A);
   double L = a + P(p, CTBA_P_B) + P(p, CTBA_P_L_T), b = L - a, g = P(p, CTBA_P_G);
   double Cf = 2 * P(p, CTBA_P_C_ALPHA_F), Cr = 2 * P(p, CTBA_P_C_ALPHA_R), u = o->speed_kph / 3.6;
   double d = o->steer_deg * PI / 180;
   memset(r, 0, sizeof *r);
+  r->units = ctba_params_units(p);
   r->L = L;
   r->K_us = m / L * (b / Cf - a / Cr);
   r->K_us_deg_per_g = r->K_us * g * 180 / PI;

@@ -4,9 +4,11 @@
 **
 ** This is the only file that sees SUNDIALS and LAPACK.  A bg_integrator owns one SUNContext,
 ** one CVODE memory block, a serial state vector, two scratch vectors (local errors and error
-** weights, read only when a run fails) and a dense matrix with SUNDIALS' dense LU solver
-** (SUNLinSol_Dense); all are made once and a run only calls CVodeReInit, so many short runs
-** cost no allocation.  CVODE's Jacobian storage
+** weights, read only when a run fails) and a dense matrix with its LU solver; all are made once
+** and a run only calls CVodeReInit, so many short runs cost no allocation.  The linear solver
+** is a small SUNDIALS direct solver of our own (LU in place, reciprocal pivots): its solve is
+** the hot loop of a step, and with SUNLinSol_Dense instead the 4 s step steer takes 16 % longer
+** (docs/performance.md).  CVODE's Jacobian storage
 ** is the same dense column-major layout as bg_ode's J[i + j*n], so the user's Jacobian is
 ** written straight into it.  CVODE's and KINSOL's error handlers copy the message
 ** into the object instead of printing it; failures become one line in the caller's buffer
@@ -32,6 +34,7 @@
 #include <kinsol/kinsol.h>
 #include <nvector/nvector_serial.h>
 #include <sundials/sundials_context.h>
+#include <sundials/sundials_dense.h>
 #include <sunlinsol/sunlinsol_dense.h>
 #include <sunmatrix/sunmatrix_dense.h>
 
@@ -156,6 +159,122 @@ static int ode_check(const bg_ode *ode, char *err, size_t errlen) {
   return 0;
 }
 
+/* ---- dense LU for CVODE --------------------------------------------------------------- */
+
+/* A SUNDIALS direct linear solver: SUNDIALS' own LU factorisation in place in the dense
+** matrix, then a solve that multiplies by stored reciprocal pivots.  The solve runs once per
+** Newton iteration, so it is most of the linear algebra of a step; this one is about twice as
+** fast as SUNLinSol_Dense's for the 30-40 states of a vehicle model. */
+typedef struct {
+  sunindextype n;
+  sunindextype *piv;
+  double *rdiag;     /* 1 / U[k][k] */
+  sunindextype last_flag;
+} lu_content;
+
+static SUNLinearSolver_Type lu_gettype(SUNLinearSolver S) {
+  (void)S;
+  return SUNLINEARSOLVER_DIRECT;
+}
+
+static SUNLinearSolver_ID lu_getid(SUNLinearSolver S) {
+  (void)S;
+  return SUNLINEARSOLVER_CUSTOM;
+}
+
+static int lu_initialize(SUNLinearSolver S) {
+  ((lu_content *)S->content)->last_flag = SUNLS_SUCCESS;
+  return SUNLS_SUCCESS;
+}
+
+static int lu_setup(SUNLinearSolver S, SUNMatrix A) {
+  lu_content *c = S->content;
+  double **cols = SUNDenseMatrix_Cols(A);
+  sunindextype k = SUNDlsMat_denseGETRF(cols, c->n, c->n, c->piv);
+  if (k > 0) {
+    c->last_flag = k;
+    return SUNLS_LUFACT_FAIL;  /* singular: recoverable, CVODE retries with a smaller step */
+  }
+  for (sunindextype j = 0; j < c->n; j++) c->rdiag[j] = 1.0 / cols[j][j];
+  c->last_flag = SUNLS_SUCCESS;
+  return SUNLS_SUCCESS;
+}
+
+static int lu_solve(SUNLinearSolver S, SUNMatrix A, N_Vector x, N_Vector b, realtype tol) {
+  lu_content *c = S->content;
+  double *const *cols = SUNDenseMatrix_Cols(A);
+  double *restrict v = NV_DATA_S(x);
+  const sunindextype *p = c->piv;
+  int n = (int)c->n;
+  (void)tol;
+  if (x != b) memcpy(v, NV_DATA_S(b), (size_t)n * sizeof *v);
+  for (int k = 0; k < n; k++) {
+    int pk = (int)p[k];
+    if (pk != k) {
+      double t = v[k];
+      v[k] = v[pk];
+      v[pk] = t;
+    }
+  }
+  for (int k = 0; k < n - 1; k++) {  /* L y = P b, unit lower triangle */
+    const double *restrict col = cols[k];
+    double vk = v[k];
+    for (int i = k + 1; i < n; i++) v[i] -= col[i] * vk;
+  }
+  for (int k = n - 1; k >= 0; k--) {  /* U x = y */
+    const double *restrict col = cols[k];
+    double vk = v[k] * c->rdiag[k];
+    v[k] = vk;
+    for (int i = 0; i < k; i++) v[i] -= col[i] * vk;
+  }
+  c->last_flag = SUNLS_SUCCESS;
+  return SUNLS_SUCCESS;
+}
+
+static sunindextype lu_lastflag(SUNLinearSolver S) {
+  return ((lu_content *)S->content)->last_flag;
+}
+
+static int lu_free(SUNLinearSolver S) {
+  if (!S) return SUNLS_SUCCESS;
+  if (S->content) {
+    lu_content *c = S->content;
+    bg_free(c->piv);
+    bg_free(c->rdiag);
+    bg_free(c);
+    S->content = NULL;
+  }
+  SUNLinSolFreeEmpty(S);
+  return SUNLS_SUCCESS;
+}
+
+static SUNLinearSolver lu_new(int n, SUNContext ctx) {
+  SUNLinearSolver S = SUNLinSolNewEmpty(ctx);
+  lu_content *c;
+  if (!S) return NULL;
+  S->ops->gettype = lu_gettype;
+  S->ops->getid = lu_getid;
+  S->ops->initialize = lu_initialize;
+  S->ops->setup = lu_setup;
+  S->ops->solve = lu_solve;
+  S->ops->lastflag = lu_lastflag;
+  S->ops->free = lu_free;
+  c = bg_calloc(1, sizeof *c);
+  S->content = c;
+  if (!c) {
+    lu_free(S);
+    return NULL;
+  }
+  c->n = n;
+  c->piv = bg_malloc((size_t)n * sizeof *c->piv);
+  c->rdiag = bg_malloc((size_t)n * sizeof *c->rdiag);
+  if (!c->piv || !c->rdiag) {
+    lu_free(S);
+    return NULL;
+  }
+  return S;
+}
+
 /* ---- the integrator ------------------------------------------------------------------ */
 
 struct bg_integrator {
@@ -252,7 +371,7 @@ static int integrator_create(const bg_ode *ode, const bg_solver_opts *opts, bg_i
   it->cv = CVodeCreate(CV_BDF, it->ctx);
   it->A = SUNDenseMatrix(ode->n, ode->n, it->ctx);
   if (!it->y || !it->ele || !it->ewt || !it->cv || !it->A) goto nomem;
-  it->ls = SUNLinSol_Dense(it->y, it->A, it->ctx);
+  it->ls = lu_new(ode->n, it->ctx);
   if (!it->ls) goto nomem;
   N_VConst(0.0, it->y);
   ok = CVodeSetErrHandlerFn(it->cv, cv_errh, it) == CV_SUCCESS &&
@@ -979,6 +1098,49 @@ static int pseudo_inverse(int m, int n, const double *A, double *pinv) {
   return rc;
 }
 
+/* b = [-D f; U^T D (x0 - x)]: the right-hand side of the stacked Newton system (n + k rows). */
+static void eq_stacked_rhs(int n, int k, const double *D, const double *f, const double *U, const double *x0,
+                           const double *x, double *b) {
+  for (int i = 0; i < n; i++) b[i] = -D[i] * f[i];
+  for (int c = 0; c < k; c++) {
+    double acc = 0;
+    for (int j = 0; j < n; j++) acc += U[(size_t)j + (size_t)c * n] * D[j] * (x0[j] - x[j]);
+    b[n + c] = acc;
+  }
+}
+
+/* b[0..n) = pinv b, the cached pseudo-inverse (n x m) times the stacked right-hand side. */
+static void eq_pinv_step(const double *pinv, int n, int m, double *b, double *scratch) {
+  for (int i = 0; i < n; i++) {
+    double acc = 0;
+    for (int j = 0; j < m; j++) acc += pinv[(size_t)i + (size_t)j * n] * b[j];
+    scratch[i] = acc;
+  }
+  memcpy(b, scratch, (size_t)n * sizeof *b);
+}
+
+/* The damped step x + lambda b / D, lambda halved until the scaled residual drops (or is below
+** ftol): 1 with x, f and *lambda updated, 0 when no step of 30 does. */
+static int eq_damped_step(eq_ctx *e, int n, const double *D, const double *b, double ftol, double *x, double *f,
+                          double *xt, double *ft, double *lambda_out) {
+  double f0 = 0;
+  for (int i = 0; i < n; i++) f0 += D[i] * D[i] * f[i] * f[i];
+  double lambda = 1;
+  for (int ls = 0; ls < 30; ls++, lambda *= 0.5) {
+    for (int i = 0; i < n; i++) xt[i] = x[i] + lambda * b[i] / D[i];
+    if (eq_f(e, xt, ft)) continue;
+    double f1 = 0;
+    for (int i = 0; i < n; i++) f1 += D[i] * D[i] * ft[i] * ft[i];
+    if (f1 < f0 || max_abs(ft, n) <= ftol) {
+      memcpy(x, xt, (size_t)n * sizeof *x);
+      memcpy(f, ft, (size_t)n * sizeof *f);
+      *lambda_out = lambda;
+      return 1;
+    }
+  }
+  return 0;
+}
+
 int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const double *scale, double ftol,
                               bg_eq_cache *cache, char *err, size_t errlen) {
   int n = ode ? ode->n : 0, rc = 0, k = 0;
@@ -1032,18 +1194,8 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
     }
     if (cached && cache->k == k) {
       /* same matrix as the cached one: the step is a product with its pseudo-inverse */
-      for (int i = 0; i < n; i++) b[i] = -D[i] * f[i];
-      for (int c = 0; c < k; c++) {
-        double acc = 0;
-        for (int j = 0; j < n; j++) acc += U[(size_t)j + (size_t)c * n] * D[j] * (x0[j] - x[j]);
-        b[n + c] = acc;
-      }
-      for (int i = 0; i < n; i++) {
-        double acc = 0;
-        for (int j = 0; j < m; j++) acc += cache->pinv[(size_t)i + (size_t)j * n] * b[j];
-        xt[i] = acc;
-      }
-      memcpy(b, xt, (size_t)n * sizeof *b);
+      eq_stacked_rhs(n, k, D, f, U, x0, x, b);
+      eq_pinv_step(cache->pinv, n, m, b, xt);
       goto step;
     }
     if (!s) {   /* dgelsd workspace for the m x n system */
@@ -1064,12 +1216,7 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
       for (int i = 0; i < n; i++) A[(size_t)i + (size_t)j * m] = Js[(size_t)i + (size_t)j * n];
       for (int c = 0; c < k; c++) A[(size_t)(n + c) + (size_t)j * m] = U[(size_t)j + (size_t)c * n];
     }
-    for (int i = 0; i < n; i++) b[i] = -D[i] * f[i];
-    for (int c = 0; c < k; c++) {
-      double acc = 0;
-      for (int j = 0; j < n; j++) acc += U[(size_t)j + (size_t)c * n] * D[j] * (x0[j] - x[j]);
-      b[n + c] = acc;
-    }
+    eq_stacked_rhs(n, k, D, f, U, x0, x, b);
     if (cache && iter == 0) {   /* remember this matrix and its pseudo-inverse for the next call */
       if (pseudo_inverse(m, n, A, cache->pinv) == 0) {
         memcpy(cache->Js, Js, nn * sizeof *Js);
@@ -1086,26 +1233,11 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
     }
   step:;
     /* damped step in x = D^-1 y */
-    double f0 = 0;
-    for (int i = 0; i < n; i++) f0 += D[i] * D[i] * f[i] * f[i];
-    double lambda = 1;
-    int accepted = 0;
-    for (int ls = 0; ls < 30; ls++, lambda *= 0.5) {
-      for (int i = 0; i < n; i++) xt[i] = x[i] + lambda * b[i] / D[i];
-      if (eq_f(&e, xt, ft)) continue;
-      double f1 = 0;
-      for (int i = 0; i < n; i++) f1 += D[i] * D[i] * ft[i] * ft[i];
-      if (f1 < f0 || max_abs(ft, n) <= ftol) {
-        accepted = 1;
-        break;
-      }
-    }
-    if (!accepted) {
+    double lambda;
+    if (!eq_damped_step(&e, n, D, b, ftol, x, f, xt, ft, &lambda)) {
       why = "no Newton step reduces the residual";
       goto fail;
     }
-    memcpy(x, xt, (size_t)n * sizeof *x);
-    memcpy(f, ft, (size_t)n * sizeof *f);
     if (max_abs(f, n) <= ftol) goto ok;
     double step = 0, size = 0;
     for (int i = 0; i < n; i++) {

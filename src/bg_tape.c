@@ -233,42 +233,50 @@ static pending make_entry(const bg_dag *d, const unsigned char *fl, const int *d
   return p;
 }
 
-bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
-  if (!d || nroots < 0 || (nroots > 0 && !roots) || bg_dag_failed(d)) return NULL;
-  bg_tape *t = bg_calloc(1, sizeof *t);
-  unsigned char *fl = NULL;
-  int *uses = NULL;
-  int32_t *reg = NULL, *pix = NULL, *last = NULL, *freel = NULL, *order = NULL, *rd = NULL,
-          *rdstart = NULL;
-  pending *pd = NULL;
-  if (!t) return NULL;
-  t->nroots = nroots;
-  int n = mark_reachable(d, roots, nroots, &fl, &uses);
-  if (n < 0) goto fail;
+/* The compiler's working arrays, per DAG node (fl, uses, reg, pix) or per entry (the rest). */
+typedef struct {
+  int n, ninstr, nlevel;
+  unsigned char *fl;
+  int *uses;
+  int32_t *reg, *pix, *last, *freel, *order, *rd, *rdstart;
+  pending *pd;
   int dag2tape[BG_OP__COUNT];
-  for (int op = 0; op < BG_OP__COUNT; op++) dag2tape[op] = -1;
-  for (int op = 0; op < T__COUNT; op++)
-    if (tape_dag_op[op] >= 0) dag2tape[tape_dag_op[op]] = op;
+} tcomp;
 
-  /* fuse single-use products into the sums and differences that read them; count; size the
-  ** leaf regions */
-  int nconst = 0, ninstr = 0, maxi[3] = {-1, -1, -1};
+static void tc_free(tcomp *c) {
+  bg_free(c->fl);
+  bg_free(c->uses);
+  bg_free(c->reg);
+  bg_free(c->pix);
+  bg_free(c->pd);
+  bg_free(c->order);
+  bg_free(c->freel);
+  bg_free(c->last);
+  bg_free(c->rd);
+  bg_free(c->rdstart);
+}
+
+/* Fuse single-use products into the sums and differences that read them, count the entries
+** and constants, lay out the register regions and allocate.  0, or -1. */
+static int tc_layout(bg_tape *t, tcomp *c, const bg_dag *d, int nroots) {
+  int nconst = 0, ninstr = 0, maxi[3] = {-1, -1, -1}, n = c->n;
+  unsigned char *fl = c->fl;
   for (int id = 0; id < n; id++) {
     if (!(fl[id] & F_REACH)) continue;
     const bg_node *nd = bg_dag_node(d, id);
-    if (nd->op == BG_OP_UNKNOWN) goto fail;
+    if (nd->op == BG_OP_UNKNOWN) return -1;
     if (nd->op == BG_OP_CONST) nconst++;
     int k = load_kind(nd->op);
     if (k >= 0 && nd->index > maxi[k]) maxi[k] = nd->index;
     if (bg_op_arity(nd->op) == 0) continue;
     if (nd->op == BG_OP_ADD || nd->op == BG_OP_SUB) {
-      if (fusable(d, fl, uses, nd->a)) fl[nd->a] |= F_FUSED;
-      if (fusable(d, fl, uses, nd->b)) fl[nd->b] |= F_FUSED;
+      if (fusable(d, fl, c->uses, nd->a)) fl[nd->a] |= F_FUSED;
+      if (fusable(d, fl, c->uses, nd->b)) fl[nd->b] |= F_FUSED;
     }
   }
   for (int id = 0; id < n; id++)
     if ((fl[id] & F_REACH) && !(fl[id] & F_FUSED) && bg_op_arity(bg_dag_node(d, id)->op) > 0) ninstr++;
-  t->ninstr = ninstr;
+  c->ninstr = t->ninstr = ninstr;
   t->nx = maxi[0] + 1;
   t->np = maxi[1] + 1;
   t->nu = maxi[2] + 1;
@@ -278,86 +286,98 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   t->r_k = t->r_t + 1;
   t->r_o = t->r_k + nconst;
   t->r_w = t->r_o + nroots;
-  size_t ni = (size_t)(ninstr ? ninstr : 1), nn = (size_t)(n ? n : 1);
+  size_t ni = (size_t)(ninstr ? ninstr : 1), nn = (size_t)(n ? n : 1), nr = (size_t)(nroots ? nroots : 1);
   t->ent = bg_malloc(ni * sizeof *t->ent);
   t->bat = bg_malloc(ni * sizeof *t->bat);
   t->kval = bg_malloc((size_t)(nconst ? nconst : 1) * sizeof *t->kval);
-  t->fixroot = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fixroot);
-  t->fixreg = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fixreg);
-  t->fixsrc = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fixsrc);
-  t->fixidx = bg_malloc((size_t)(nroots ? nroots : 1) * sizeof *t->fixidx);
-  reg = bg_malloc(nn * sizeof *reg);
-  pix = bg_malloc(nn * sizeof *pix);
-  pd = bg_malloc(ni * sizeof *pd);
-  order = bg_malloc(ni * sizeof *order);
-  freel = bg_malloc(ni * sizeof *freel);
-  last = bg_malloc(ni * sizeof *last);
-  rdstart = bg_calloc(ni + 1, sizeof *rdstart);
-  rd = bg_malloc(4 * ni * sizeof *rd);
-  if (!t->ent || !t->bat || !t->kval || !t->fixroot || !t->fixreg || !t->fixsrc || !t->fixidx || !reg || !pix || !pd ||
-      !order || !freel || !last || !rdstart || !rd)
-    goto fail;
+  t->fixroot = bg_malloc(nr * sizeof *t->fixroot);
+  t->fixreg = bg_malloc(nr * sizeof *t->fixreg);
+  t->fixsrc = bg_malloc(nr * sizeof *t->fixsrc);
+  t->fixidx = bg_malloc(nr * sizeof *t->fixidx);
+  c->reg = bg_malloc(nn * sizeof *c->reg);
+  c->pix = bg_malloc(nn * sizeof *c->pix);
+  c->pd = bg_malloc(ni * sizeof *c->pd);
+  c->order = bg_malloc(ni * sizeof *c->order);
+  c->freel = bg_malloc(ni * sizeof *c->freel);
+  c->last = bg_malloc(ni * sizeof *c->last);
+  c->rdstart = bg_calloc(ni + 1, sizeof *c->rdstart);
+  c->rd = bg_malloc(4 * ni * sizeof *c->rd);
+  return t->ent && t->bat && t->kval && t->fixroot && t->fixreg && t->fixsrc && t->fixidx && c->reg && c->pix &&
+                 c->pd && c->order && c->freel && c->last && c->rdstart && c->rd
+             ? 0
+             : -1;
+}
 
-  /* leaves get their region's register; entries are listed in id order (topological) with
-  ** their earliest level: 1 + the highest level of their operands (leaves are level 0) */
-  int ip = 0, nlevel = 0;
-  for (int id = 0; id < n; id++) {
-    reg[id] = -1;
-    pix[id] = -1;
-    if (!(fl[id] & F_REACH)) continue;
+/* Leaves get their region's register; entries are listed in id order (topological) with their
+** earliest level: 1 + the highest level of their operands (leaves are level 0). */
+static void tc_entries(bg_tape *t, tcomp *c, const bg_dag *d) {
+  int ip = 0;
+  c->nlevel = 0;
+  for (int id = 0; id < c->n; id++) {
+    c->reg[id] = -1;
+    c->pix[id] = -1;
+    if (!(c->fl[id] & F_REACH)) continue;
     const bg_node *nd = bg_dag_node(d, id);
     int k = load_kind(nd->op);
     if (nd->op == BG_OP_CONST) {
-      reg[id] = t->r_k + t->nconst;
+      c->reg[id] = t->r_k + t->nconst;
       t->kval[t->nconst++] = nd->value;
     } else if (k >= 0) {
-      reg[id] = (k == 0 ? t->r_x : k == 1 ? 0 : t->r_u) + nd->index;
+      c->reg[id] = (k == 0 ? t->r_x : k == 1 ? 0 : t->r_u) + nd->index;
     } else if (nd->op == BG_OP_TIME) {
-      reg[id] = t->r_t;
-    } else if (fl[id] & F_FUSED) {
+      c->reg[id] = t->r_t;
+    } else if (c->fl[id] & F_FUSED) {
       /* inlined into its reader, which lists this node's operands as its own */
     } else {
-      pending p = make_entry(d, fl, dag2tape, id);
+      pending p = make_entry(d, c->fl, c->dag2tape, id);
       p.asap = 1;
       for (int j = 0; j < 4; j++) {
         int o = p.opnd[j];
-        if (o >= 0 && pix[o] >= 0 && pd[pix[o]].asap + 1 > p.asap) p.asap = pd[pix[o]].asap + 1;
+        if (o >= 0 && c->pix[o] >= 0 && c->pd[c->pix[o]].asap + 1 > p.asap) p.asap = c->pd[c->pix[o]].asap + 1;
       }
-      if (p.asap > nlevel) nlevel = p.asap;
-      pix[id] = ip;
-      pd[ip++] = p;
+      if (p.asap > c->nlevel) c->nlevel = p.asap;
+      c->pix[id] = ip;
+      c->pd[ip++] = p;
     }
   }
+}
 
-  /* readers of each entry (CSR); latest level: one below the earliest reader's latest */
+/* Readers of each entry (CSR in rdstart, rd); latest level: one below the earliest reader's. */
+static void tc_readers(tcomp *c) {
+  int ninstr = c->ninstr;
+  pending *pd = c->pd;
+  const int32_t *pix = c->pix;
   for (int i = 0; i < ninstr; i++) {
-    pd[i].alap = nlevel;
+    pd[i].alap = c->nlevel;
     pd[i].wait = 0;
     for (int j = 0; j < 4; j++) {
       int o = pd[i].opnd[j];
       if (o >= 0 && pix[o] >= 0) {
-        rdstart[pix[o] + 1]++;
+        c->rdstart[pix[o] + 1]++;
         pd[i].wait++;
       }
     }
   }
-  for (int i = 0; i < ninstr; i++) rdstart[i + 1] += rdstart[i];
-  for (int i = 0; i < ninstr; i++) last[i] = rdstart[i];
+  for (int i = 0; i < ninstr; i++) c->rdstart[i + 1] += c->rdstart[i];
+  for (int i = 0; i < ninstr; i++) c->last[i] = c->rdstart[i];
   for (int i = 0; i < ninstr; i++)
     for (int j = 0; j < 4; j++) {
       int o = pd[i].opnd[j];
-      if (o >= 0 && pix[o] >= 0) rd[last[pix[o]]++] = i;
+      if (o >= 0 && pix[o] >= 0) c->rd[c->last[pix[o]]++] = i;
     }
   for (int i = ninstr - 1; i >= 0; i--)
     for (int j = 0; j < 4; j++) {
       int o = pd[i].opnd[j];
       if (o >= 0 && pix[o] >= 0 && pd[pix[o]].alap > pd[i].alap - 1) pd[pix[o]].alap = pd[i].alap - 1;
     }
+}
 
-  /* schedule level by level: an op runs at a level when one of its ready entries can wait no
-  ** longer, and then every ready entry of that op runs with it, so same-op work from several
-  ** earliest levels lands in one batch */
-  int head[T__COUNT], minlate[T__COUNT], nord = 0, fresh = -1;
+/* Schedule level by level into order[]: an op runs at a level when one of its ready entries can
+** wait no longer, and then every ready entry of that op runs with it, so same-op work from
+** several earliest levels lands in one batch.  0, or -1. */
+static int tc_schedule(tcomp *c) {
+  int ninstr = c->ninstr, head[T__COUNT], minlate[T__COUNT], nord = 0, fresh = -1;
+  pending *pd = c->pd;
   for (int op = 0; op < T__COUNT; op++) {
     head[op] = -1;
     minlate[op] = INT32_MAX;
@@ -369,20 +389,20 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
       if (pd[i].alap < minlate[pd[i].op]) minlate[pd[i].op] = pd[i].alap;
     }
   for (int lv = 1; nord < ninstr; lv++) {
-    int prev_op = nord ? pd[order[nord - 1]].op : -1;
+    int prev_op = nord ? pd[c->order[nord - 1]].op : -1;
     for (int k = -1; k < T__COUNT; k++) {
       int op = k < 0 ? prev_op : k; /* the last op of the previous level first: it may continue its batch */
       if (op < 0 || (k >= 0 && op == prev_op) || minlate[op] > lv) continue;
       int first = nord;
-      for (int i = head[op]; i >= 0; i = pd[i].next) order[nord++] = i;
+      for (int i = head[op]; i >= 0; i = pd[i].next) c->order[nord++] = i;
       head[op] = -1;
       minlate[op] = INT32_MAX;
       for (int s = first; s < nord; s++) {
-        int i = order[s];
-        for (int r = rdstart[i]; r < rdstart[i + 1]; r++)
-          if (--pd[rd[r]].wait == 0) {
-            pd[rd[r]].next = fresh;
-            fresh = rd[r];
+        int i = c->order[s];
+        for (int r = c->rdstart[i]; r < c->rdstart[i + 1]; r++)
+          if (--pd[c->rd[r]].wait == 0) {
+            pd[c->rd[r]].next = fresh;
+            fresh = c->rd[r];
           }
       }
     }
@@ -393,23 +413,27 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
       head[op] = i;
       if (pd[i].alap < minlate[op]) minlate[op] = pd[i].alap;
     }
-    if (lv > ninstr + 1) goto fail; /* cannot happen: every level runs the entries due there */
+    if (lv > ninstr + 1) return -1; /* cannot happen: every level runs the entries due there */
   }
+  return 0;
+}
 
-  /* registers: roots an entry computes go to the root region at their first position; work
-  ** registers are reused once their last reader has run (operands dying at an entry free
-  ** their register before its result takes one) */
+/* Registers: roots an entry computes go to the root region at their first position; work
+** registers are reused once their last reader has run (operands dying at an entry free their
+** register before its result takes one).  Fills the entries and batches in order. */
+static void tc_registers(bg_tape *t, tcomp *c, const bg_ex *roots, int nroots) {
+  int ninstr = c->ninstr, nfree = 0, nw = 0;
+  int32_t *reg = c->reg, *pix = c->pix, *last = c->last;
   for (int k = nroots - 1; k >= 0; k--)
     if (pix[roots[k]] >= 0) reg[roots[k]] = t->r_o + k;
   for (int i = 0; i < ninstr; i++) last[i] = -1;
   for (int s = 0; s < ninstr; s++)
     for (int j = 0; j < 4; j++) {
-      int o = pd[order[s]].opnd[j];
+      int o = c->pd[c->order[s]].opnd[j];
       if (o >= 0 && pix[o] >= 0) last[pix[o]] = s;
     }
-  int nfree = 0, nw = 0;
   for (int s = 0; s < ninstr; s++) {
-    pending *p = &pd[order[s]];
+    pending *p = &c->pd[c->order[s]];
     uint32_t ix[5] = {0, 0, 0, 0, 0};
     for (int j = 0; j < 4; j++) {
       int o = p->opnd[j];
@@ -417,11 +441,11 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
       ix[j + 1] = (uint32_t)reg[o];
       if (reg[o] == t->r_t) t->reads_time = 1;
       if (pix[o] >= 0 && last[pix[o]] == s && reg[o] >= t->r_w) {
-        freel[nfree++] = reg[o];
+        c->freel[nfree++] = reg[o];
         last[pix[o]] = -1; /* freed once even if read twice */
       }
     }
-    if (reg[p->node] < 0) reg[p->node] = nfree > 0 ? freel[--nfree] : t->r_w + nw++;
+    if (reg[p->node] < 0) reg[p->node] = nfree > 0 ? c->freel[--nfree] : t->r_w + nw++;
     ix[0] = (uint32_t)reg[p->node];
     entry en = {ix[0], ix[1], ix[2], ix[3], ix[4]};
     t->ent[s] = en;
@@ -434,13 +458,17 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
     b->n++;
   }
   t->nreg = t->r_w + nw;
+}
+
+/* Roots that no entry writes (leaves, constants, repeats) are copied at the end.  0, or -1. */
+static int tc_fixed_roots(bg_tape *t, const tcomp *c, const bg_ex *roots, int nroots) {
   int nz = t->np > t->nx ? t->np : t->nx;
   t->zeros = bg_calloc((size_t)(nz > t->nu ? nz : t->nu) + 1, sizeof *t->zeros);
-  if (!t->zeros) goto fail;
+  if (!t->zeros) return -1;
   for (int k = 0; k < nroots; k++)
-    if (reg[roots[k]] != t->r_o + k) {
+    if (c->reg[roots[k]] != t->r_o + k) {
       t->fixroot[t->nfix] = k;
-      int r = reg[roots[k]];
+      int r = c->reg[roots[k]];
       t->fixreg[t->nfix] = r;
       t->fixsrc[t->nfix] = (uint8_t)(r < t->r_x ? FIX_P : r < t->r_u ? FIX_X : r < t->r_t ? FIX_U :
                                      r == t->r_t ? FIX_T : r < t->r_o ? FIX_K : FIX_OUT);
@@ -449,30 +477,36 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
                            r == t->r_t ? 0 : r < t->r_o ? r - t->r_k : r - t->r_o;
       t->nfix++;
     }
-  bg_free(fl);
-  bg_free(uses);
-  bg_free(reg);
-  bg_free(pix);
-  bg_free(pd);
-  bg_free(order);
-  bg_free(freel);
-  bg_free(last);
-  bg_free(rd);
-  bg_free(rdstart);
+  return 0;
+}
+
+bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
+  if (!d || nroots < 0 || (nroots > 0 && !roots) || bg_dag_failed(d)) return NULL;
+  bg_tape *t = bg_calloc(1, sizeof *t);
+  tcomp c;
+  memset(&c, 0, sizeof c);
+  if (!t) return NULL;
+  t->nroots = nroots;
+  c.n = mark_reachable(d, roots, nroots, &c.fl, &c.uses);
+  for (int op = 0; op < BG_OP__COUNT; op++) c.dag2tape[op] = -1;
+  for (int op = 0; op < T__COUNT; op++)
+    if (tape_dag_op[op] >= 0) c.dag2tape[tape_dag_op[op]] = op;
+  int rc = c.n < 0 ? -1 : tc_layout(t, &c, d, nroots);
+  if (!rc) {
+    tc_entries(t, &c, d);
+    tc_readers(&c);
+    rc = tc_schedule(&c);
+  }
+  if (!rc) {
+    tc_registers(t, &c, roots, nroots);
+    rc = tc_fixed_roots(t, &c, roots, nroots);
+  }
+  tc_free(&c);
+  if (rc) {
+    bg_tape_free(t);
+    return NULL;
+  }
   return t;
-fail:
-  bg_free(fl);
-  bg_free(uses);
-  bg_free(reg);
-  bg_free(pix);
-  bg_free(pd);
-  bg_free(order);
-  bg_free(freel);
-  bg_free(last);
-  bg_free(rd);
-  bg_free(rdstart);
-  bg_tape_free(t);
-  return NULL;
 }
 
 int bg_tape_reads_time(const bg_tape *t) { return t && t->reads_time; }

@@ -74,6 +74,7 @@ check "report: report.json" 'jq_py "$T/rep/report.json" "all(k in d for k in (\"
 check "report: summary on stdout" 'grep -q "index.html" "$T/rep.txt"'
 check "report: bump steer zero to round-off printed as 0" 'grep -q "bump steer (toe-in +)  *0  deg/m" "$T/rep.txt"'
 check "report: svg and kc.json linked" 'grep -q "href=\"kc_bump.svg\"" "$T/rep/index.html" && grep -q "href=\"kc.json\"" "$T/rep/index.html" && grep -q "href=\"step_steer.svg\"" "$T/rep/index.html"'
+check "report: the single-track reference beside the step steer" 'grep -q "<td>steady yaw rate</td><td>[0-9.]*</td><td>deg/s</td><td>[0-9]" "$T/rep/index.html"'
 check "report: no temporaries" '[ -z "$(ls -A "$T/rep" | grep "^\.")" ]'
 check "report: images referenced exist" 'for p in $(grep -o "src=\"[^\"]*\"" "$T/rep/index.html" | sed "s/src=\"//;s/\"//"); do [ -f "$T/rep/$p" ] || exit 1; done'
 "$CTBA" report --out "$T/rep_bad" --quiet --set k_nonsense=3 >"$T/out" 2>"$T/err"
