@@ -106,13 +106,13 @@ int ctba_in_index(const bg_model *m, const char *name, char *err, size_t errlen)
 }
 
 int ctba_static_equilibrium(bg_model *m, double *x, char *err, size_t errlen) {
-  int iu = bg_model_param_index(m, "U0");
-  if (iu >= 0) bg_model_set_param(m, iu, 0.0);
-  bg_model_initial_state(m, x);
+  int iu = bg_model_param_index(m, "U0"), rc = 0;
+  if (iu >= 0) rc = bg_model_set_param(m, iu, 0.0);
+  if (!rc) rc = bg_model_initial_state(m, x);
   /* at rest: the steering input is held at zero */
   int id = bg_model_input_index(m, "delta");
-  if (id >= 0) bg_model_set_input_value(m, id, 0.0);
-  int rc = bg_model_equilibrium(m, 0.0, x);
+  if (!rc && id >= 0) rc = bg_model_set_input_value(m, id, 0.0);
+  if (!rc) rc = bg_model_equilibrium(m, 0.0, x);
   if (rc) snprintf(err, errlen, "%s", bg_model_errmsg(m));
   return rc;
 }

@@ -203,9 +203,10 @@ int run_sim(dyn_run *r, const bg_sim_opts *so, char *err, size_t errlen) {
     bg_free(yv);
     return bg_cli_err(err, errlen, BG_ENOMEM, "out of memory");
   }
-  for (int i = 0; i < NIN; i++) bg_model_set_input_value(m, r->in_idx[i], 0.0);
-  bg_model_initial_state(m, x);
-  rc = bg_model_equilibrium(m, 0.0, x);
+  rc = 0;
+  for (int i = 0; i < NIN && !rc; i++) rc = bg_model_set_input_value(m, r->in_idx[i], 0.0);
+  if (!rc) rc = bg_model_initial_state(m, x);
+  if (!rc) rc = bg_model_equilibrium(m, 0.0, x);
   if (!rc) rc = bg_model_outputs(m, 0.0, x, yv);
   if (rc) {
     bg_cli_err(err, errlen, rc, "straight-running equilibrium at %.1f km/h: %s", r->u0 * KPH, bg_model_errmsg(m));
@@ -216,7 +217,10 @@ int run_sim(dyn_run *r, const bg_sim_opts *so, char *err, size_t errlen) {
                  yv[r->out_idx[H_SPEED]] * KPH, r->u0 * KPH);
     goto done;
   }
-  for (int i = 0; i < NIN; i++) bg_model_set_input_fn(m, r->in_idx[i], chan_value, &r->chan[i]);
+  for (int i = 0; i < NIN && !rc; i++)
+    if ((rc = bg_model_set_input_fn(m, r->in_idx[i], chan_value, &r->chan[i])))
+      bg_cli_err(err, errlen, rc, "input %s: %s", in_names[i], bg_model_errmsg(m));
+  if (rc) goto done;
 
   /* segment ends: breakpoints on the output grid (others are left to error control) */
   int nb = 0, cap = 2;
