@@ -331,7 +331,7 @@ static void command_line(char *buf, size_t n) {
   buf[0] = 0;
   for (size_t i = 0; i < len && pos + 1 < n; i += strlen(raw + i) + 1) {
     const char *a = raw + i;
-    if (i == 0 && strrchr(a, '/')) a = strrchr(a, '/') + 1;
+    if (i == 0) a += bg_cli_dirlen(a);
     int need_quote = !*a || strpbrk(a, " \t'\"") != NULL;
     int w = snprintf(buf + pos, n - pos, need_quote ? "%s'%s'" : "%s%s", pos ? " " : "", a);
     if (w < 0) break;

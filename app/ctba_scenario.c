@@ -627,7 +627,7 @@ int ctba_cmd_simulate(ctba_ctx *ctx, const ctba_args *a) {
     return 1;
   }
   warn_liftoff(t);
-  const char *base = strrchr(argv[0], '/') ? strrchr(argv[0], '/') + 1 : argv[0];
+  const char *base = argv[0] + bg_cli_dirlen(argv[0]);
   char stem[256];
   snprintf(stem, sizeof stem, "%s", base);
   char *dot = strrchr(stem, '.');
