@@ -179,5 +179,17 @@ check "a mistyped option: did you mean" sh -c "[ $? -eq 2 ] && grep -q \"did you
 "$BG" check "$EX/msd.bg" --json > /dev/null 2> "$LOG"
 check "an option the command does not take: refused" [ $? -eq 2 ]
 
+# ---- output files: a destination that is not a regular file is refused, nothing left behind ----
+echo keep > "$TMP/target.txt"
+ln -s "$TMP/target.txt" "$TMP/link.csv"
+LOG=$TMP/link.err
+"$BG" simulate "$EX/msd.bg" --t-end 1 --out "$TMP/link.csv" > /dev/null 2> "$LOG"
+check "--out to a symbolic link: refused" [ $? -ne 0 ]
+check "--out to a symbolic link: the link and its target untouched" sh -c "[ -L '$TMP/link.csv' ] && [ \"\$(cat '$TMP/target.txt')\" = keep ]"
+mkdir "$TMP/outdir"
+"$BG" emit-c "$EX/msd.bg" --out "$TMP/outdir" > /dev/null 2> "$LOG"
+check "--out to a folder: refused with a message" sh -c "[ $? -ne 0 ] && grep -q 'is a directory' '$LOG'"
+check "no temporary left beside the outputs" sh -c "! ls -A '$TMP' | grep -q '^\.'"
+
 echo "$PASS passed, $FAIL failed"
 [ "$FAIL" -eq 0 ]
