@@ -239,8 +239,6 @@ typedef struct {
   int param, input;
 } set_target;
 
-static bg_units *units;   /* the command's unit system, shared with its model */
-
 static int set_name(void *ud, const bg_assign *a, char *err, size_t errlen) {
   set_target *t = ud;
   t->param = bg_model_param_index(t->m, a->name);
@@ -263,7 +261,7 @@ static int set_name(void *ud, const bg_assign *a, char *err, size_t errlen) {
   return BG_ENAME;
 }
 
-static int apply_set(bg_model *m, const char *s) {
+static int apply_set(bg_model *m, bg_units *units, const char *s) {
   set_target t = {m, -1, -1};
   bg_assign a;
   char err[1024], uerr[512];
@@ -570,6 +568,7 @@ int main(int argc, char **argv) {
   rc = read_options(cmd, argc - optind, argv + optind, &o);
   if (rc >= 0) return rc;
   char err[512];
+  bg_units *units;   /* the command's unit system, shared with its model */
   if ((rc = bg_units_new(&units, err, sizeof err))) {
     fprintf(stderr, "bg: error: %s\n", err);
     return 1;
@@ -592,7 +591,7 @@ int main(int argc, char **argv) {
   if (rc) {
     rc = engine_error(m);
   } else {
-    for (int i = 0; i < o.nsets && !rc; i++) rc = apply_set(m, o.sets[i]);
+    for (int i = 0; i < o.nsets && !rc; i++) rc = apply_set(m, units, o.sets[i]);
     if (!rc) rc = cmd->fn(m, &o);
   }
   bg_model_free(&m);
