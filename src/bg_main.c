@@ -50,6 +50,7 @@ typedef struct {
   int nsets;
   int json, latex, matrices, energy;
   double t_end, dt_out, rtol, atol;
+  int compile_rc;            /* what loading and compiling said (check reports it either way) */
 } opts;
 
 typedef struct {
@@ -326,9 +327,11 @@ static int out_of_memory(void) {
 
 /* ---- commands --------------------------------------------------------------------------- */
 
+/* Causality problems are the report itself: printed whatever the compile said; an error that
+** leaves nothing to print (a syntax error) is said as such. */
 static int cmd_check(bg_model *m, const opts *o) {
-  (void)m, (void)o;
-  return 0;   /* the report is printed in main, whatever the compile said */
+  if (bg_model_print_causality(m, stdout) != 0 || o->compile_rc) return engine_error(m);
+  return 0;
 }
 
 static int cmd_equations(bg_model *m, const opts *o) {
@@ -581,14 +584,10 @@ int main(int argc, char **argv) {
   bg_model_set_units(m, units);
   rc = bg_model_load_file(m, o.file);
   if (!rc) rc = bg_model_compile(m);
-  if (cmd->fn == cmd_check && bg_model_print_causality(m, stdout) == 0) {
-    /* causality problems are the report itself; other errors stop */
-    if (rc) engine_error(m);
-    bg_model_free(&m);
-    bg_units_free(&units);
-    return rc ? 1 : 0;
-  }
-  if (rc) {
+  o.compile_rc = rc;
+  if (cmd->fn == cmd_check) {
+    rc = cmd_check(m, &o);   /* no --set: causality does not depend on values */
+  } else if (rc) {
     rc = engine_error(m);
   } else {
     for (int i = 0; i < o.nsets && !rc; i++) rc = apply_set(m, units, o.sets[i]);
