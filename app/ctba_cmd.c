@@ -101,13 +101,13 @@ int ctba_cmd_static(ctba_ctx *ctx, const ctba_args *a) {
   char err[1024];
   if (ctba_build(ctx, "vehicle.bg", &m, err, sizeof err)) return fail(err);
   int n = bg_model_nstates(m), ny = bg_model_noutputs(m);
-  double *x = calloc((size_t)n + 1, sizeof(double)), *y = calloc((size_t)ny + 1, sizeof(double));
-  if (!x || !y) return fail("out of memory");
-  int rc = ctba_static_equilibrium(m, x, err, sizeof err);
-  if (!rc) rc = bg_model_outputs(m, 0, x, y);
+  double *x = bg_calloc((size_t)n + 1, sizeof(double)), *y = bg_calloc((size_t)ny + 1, sizeof(double));
+  int rc = !x || !y ? bg_cli_err(err, sizeof err, BG_ENOMEM, "out of memory")
+                    : ctba_static_equilibrium(m, x, err, sizeof err);
+  if (!rc && (rc = bg_model_outputs(m, 0, x, y))) snprintf(err, sizeof err, "%s", bg_model_errmsg(m));
   if (rc) {
-    free(x);
-    free(y);
+    bg_free(x);
+    bg_free(y);
     bg_model_free(&m);
     return fail(err);
   }
@@ -118,8 +118,8 @@ int ctba_cmd_static(ctba_ctx *ctx, const ctba_args *a) {
   for (int k = 0; k < 4; k++) {
     int i = ctba_out_index(m, loads[k], err, sizeof err), j = ctba_out_index(m, defl[k], err, sizeof err);
     if (i < 0 || j < 0) {
-      free(x);
-      free(y);
+      bg_free(x);
+      bg_free(y);
       bg_model_free(&m);
       return fail(err);
     }
@@ -163,8 +163,8 @@ int ctba_cmd_static(ctba_ctx *ctx, const ctba_args *a) {
     printf("  total tyre load %.1f N, front axle share %.1f %%\n", W, 100 * (N[0] + N[1]) / W);
     if (isfinite(rh)) printf("  ride height change at the CG %.3f mm\n", rh * 1e3);
   }
-  free(x);
-  free(y);
+  bg_free(x);
+  bg_free(y);
   bg_model_free(&m);
   return 0;
 }
