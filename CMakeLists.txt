@@ -27,6 +27,7 @@ pkg_check_modules(LAPACKE REQUIRED IMPORTED_TARGET lapacke)
 pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
 pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET matio)
 pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
+pkg_check_modules(JANSSON REQUIRED IMPORTED_TARGET jansson)
 find_library(SUN_CVODE sundials_cvode REQUIRED)
 find_library(SUN_KINSOL sundials_kinsol REQUIRED)
 find_library(SUN_NVEC sundials_nvecserial REQUIRED)
@@ -35,19 +36,28 @@ find_library(SUN_MATDENSE sundials_sunmatrixdense REQUIRED)
 find_library(LAPACK_LIB lapack REQUIRED)
 
 # ---- the bond-graph engine (library + bg command) -------------------------------------
+# Only what include/bg.h marks BG_API is exported; the rest of the library is hidden.
 file(GLOB BG_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/src/*.c)
 list(FILTER BG_SOURCES EXCLUDE REGEX ".*/bg_main\\.c$")
-find_package(Threads REQUIRED)   # the allocator's registry of large blocks takes a lock
 add_library(bgengine STATIC ${BG_SOURCES})
+set_target_properties(bgengine PROPERTIES C_VISIBILITY_PRESET hidden OUTPUT_NAME bg)
 target_include_directories(bgengine PUBLIC ${CMAKE_SOURCE_DIR}/include PRIVATE ${CMAKE_SOURCE_DIR}/src)
 target_link_libraries(bgengine PUBLIC PkgConfig::UDUNITS PkgConfig::LAPACKE ${LAPACK_LIB}
-  ${SUN_CVODE} ${SUN_KINSOL} ${SUN_LSDENSE} ${SUN_MATDENSE} ${SUN_NVEC} Threads::Threads m)
+  ${SUN_CVODE} ${SUN_KINSOL} ${SUN_LSDENSE} ${SUN_MATDENSE} ${SUN_NVEC} m)
+
+# ---- the command-line support layer (include/bg_cli.h), shared by bg and ctba ---------------
+file(GLOB CLI_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/cli/*.c)
+add_library(bgcli STATIC ${CLI_SOURCES})
+set_target_properties(bgcli PROPERTIES C_VISIBILITY_PRESET hidden OUTPUT_NAME bgcli)
+target_include_directories(bgcli PUBLIC ${CMAKE_SOURCE_DIR}/include)
+target_compile_definitions(bgcli PRIVATE BG_VERSION="${PROJECT_VERSION}")
+target_link_libraries(bgcli PUBLIC bgengine PkgConfig::JANSSON)
 
 add_executable(bg ${CMAKE_SOURCE_DIR}/src/bg_main.c)
-target_include_directories(bg PRIVATE ${CMAKE_SOURCE_DIR}/src)
-target_link_libraries(bg PRIVATE bgengine)
+target_link_libraries(bg PRIVATE bgcli)
 
 # ---- the CTBA application (ctba command) ----------------------------------------------
+# The application sees only the public headers (include/) and its own (app/).
 # The vehicle's .bg files are embedded in the binary so every command works with no file.
 file(GLOB CTBA_MODEL_FILES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/model/*.bg)
 set(EMBED_C ${CMAKE_BINARY_DIR}/ctba_embedded_models.c)
@@ -58,8 +68,8 @@ add_custom_command(OUTPUT ${EMBED_C}
 file(GLOB CTBA_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/app/*.c)
 list(FILTER CTBA_SOURCES EXCLUDE REGEX ".*/ctba_main\\.c$")
 add_library(ctbaapp STATIC ${CTBA_SOURCES} ${EMBED_C})
-target_include_directories(ctbaapp PUBLIC ${CMAKE_SOURCE_DIR}/app PRIVATE ${CMAKE_SOURCE_DIR}/src)
-target_link_libraries(ctbaapp PUBLIC bgengine PkgConfig::PLPLOT PkgConfig::MATIO)
+target_include_directories(ctbaapp PUBLIC ${CMAKE_SOURCE_DIR}/app)
+target_link_libraries(ctbaapp PUBLIC bgcli PkgConfig::PLPLOT PkgConfig::MATIO)
 
 add_executable(ctba ${CMAKE_SOURCE_DIR}/app/ctba_main.c)
 target_link_libraries(ctba PRIVATE ctbaapp)
@@ -78,12 +88,43 @@ foreach(src ${TEST_SOURCES})
   add_test(NAME ${name} COMMAND ${name} WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
   set_tests_properties(${name} PROPERTIES TIMEOUT 600)
 endforeach()
+# The application builds with only the public headers; the libraries export only what they declare.
+add_test(NAME app_public_headers COMMAND sh ${CMAKE_SOURCE_DIR}/scripts/check-app-headers.sh ${CMAKE_C_COMPILER}
+         ${CMAKE_SOURCE_DIR} ${PLPLOT_INCLUDE_DIRS} ${MATIO_INCLUDE_DIRS} ${JANSSON_INCLUDE_DIRS} ${UDUNITS_INCLUDE_DIRS})
+add_test(NAME exports COMMAND sh ${CMAKE_SOURCE_DIR}/scripts/check-exports.sh $<TARGET_FILE:bgengine>
+         $<TARGET_FILE:bgcli> ${CMAKE_SOURCE_DIR}/include)
 file(GLOB TEST_SCRIPTS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/cli_*.sh)
 foreach(src ${TEST_SCRIPTS})
   get_filename_component(name ${src} NAME_WE)
   add_test(NAME ${name} COMMAND sh ${src} $<TARGET_FILE:bg> $<TARGET_FILE:ctba> ${CMAKE_SOURCE_DIR}
            WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
 endforeach()
+
+# ---- install: the commands, the libraries, the public headers, man pages from --help ---------
+include(GNUInstallDirs)
+install(TARGETS bg ctba RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS bgengine bgcli ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR})
+install(FILES ${CMAKE_SOURCE_DIR}/include/bg.h ${CMAKE_SOURCE_DIR}/include/bg_cli.h
+        DESTINATION ${CMAKE_INSTALL_INCLUDEDIR})
+find_program(HELP2MAN help2man)
+if(HELP2MAN)
+  foreach(cmd bg ctba)
+    if(cmd STREQUAL "bg")
+      set(what "the bond-graph engine: causality, state equations, simulation, modes")
+    else()
+      set(what "K&C and handling of a twist-beam rear axle vehicle from its bond graph")
+    endif()
+    add_custom_command(OUTPUT ${CMAKE_BINARY_DIR}/${cmd}.1
+      COMMAND ${HELP2MAN} --no-info --no-discard-stderr "--name=${what}" --output=${CMAKE_BINARY_DIR}/${cmd}.1
+              $<TARGET_FILE:${cmd}>
+      DEPENDS ${cmd} COMMENT "Man page ${cmd}.1 from ${cmd} --help" VERBATIM)
+    list(APPEND MAN_PAGES ${CMAKE_BINARY_DIR}/${cmd}.1)
+  endforeach()
+  add_custom_target(man ALL DEPENDS ${MAN_PAGES})
+  install(FILES ${MAN_PAGES} DESTINATION ${CMAKE_INSTALL_MANDIR}/man1)
+else()
+  message(STATUS "help2man not found: no man pages")
+endif()
 
 # ---- benchmarks ------------------------------------------------------------------------
 file(GLOB BENCH_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/bench/bench_*.c)

@@ -4,8 +4,9 @@ BUILD ?= build
 JOBS  ?= 2
 OUT   ?= ctba-report
 FUZZ_SECONDS ?= 60
+PREFIX ?= /usr/local
 
-.PHONY: all deps build run test valgrind asan fuzz bench clean
+.PHONY: all deps build run test valgrind asan fuzz bench install clean
 
 all: build
 
@@ -28,12 +29,10 @@ test: build
 valgrind: build
 	@sh scripts/valgrind-tests.sh $(BUILD)
 
-# Tape evaluators: the plain run translates tapes to native code at their 200th evaluation, the
-# valgrind run at once (BG_TAPE_NATIVE=1), the sanitizer run never (BG_TAPE_NATIVE=0).
 asan: deps
 	@cmake -S . -B $(BUILD)-asan -DCMAKE_BUILD_TYPE=Debug -DCTBA_SANITIZE=ON >/dev/null
 	@cmake --build $(BUILD)-asan -j $(JOBS)
-	@cd $(BUILD)-asan && BG_TAPE_NATIVE=0 ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp ctest --output-on-failure -j $(JOBS) -LE slow
+	@cd $(BUILD)-asan && ASAN_OPTIONS=detect_leaks=1 LSAN_OPTIONS=suppressions=$(CURDIR)/scripts/lsan.supp ctest --output-on-failure -j $(JOBS) -LE slow
 
 fuzz: deps
 	@CC=clang cmake -S . -B $(BUILD)-fuzz -DCMAKE_BUILD_TYPE=Debug -DCTBA_FUZZ=ON >/dev/null
@@ -43,6 +42,10 @@ fuzz: deps
 	  -artifact_prefix=$(BUILD)-fuzz/ $(BUILD)-fuzz/corpus examples model >/dev/null 2>$(BUILD)-fuzz/fuzz.log \
 	  || (tail -40 $(BUILD)-fuzz/fuzz.log; exit 1)
 	@echo "fuzz: the parser ran $(FUZZ_SECONDS) s without a failure"
+
+# bg, ctba, the libraries (libbg.a, libbgcli.a), include/bg.h, include/bg_cli.h and the man pages
+install: build
+	@cmake --install $(BUILD) --prefix $(PREFIX)
 
 bench: build
 	@sh bench/run.sh $(BUILD)

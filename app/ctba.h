@@ -2,20 +2,28 @@
 ** ctba.h -- the CTBA application layer: the paper's vehicle as bond-graph files compiled by the
 ** engine (bg.h), and the tests engineers run on it.
 **
-**   ctba_vehicle.c   build a composition (vehicle.bg on the road, rig.bg on the K&C rig) from
+**   ctba_params.c    the parameter set (ctba_params.h): table, reader, derivations, writer
+**   ctba_build.c     build a composition (vehicle.bg on the road, rig.bg on the K&C rig) from
 **                    the embedded model files or a folder, with a parameter set pushed in
-**   ctba_kc.c        SPMD kinematics & compliance tests (bump, roll, lateral, brake lock)
-**   ctba_dyn.c       step steer (ISO 7401 metrics) and scenario simulation
+**   ctba_kc.c        SPMD kinematics & compliance tests on the rig (bump, roll, lateral, brake)
+**   ctba_kc_write.c  K&C measured data, comparison, curves, plots, JSON, table, `ctba kc`
+**   ctba_dyn.c       the handling run, ISO 7401 analysis, the step steer (ctba_dyn.h inside)
+**   ctba_scenario.c  scenario files and `ctba simulate`
+**   ctba_dyn_write.c time histories written: CSV, .mat, figures, JSON
+**   ctba_modes.c     eigenvalues named by motion, `ctba modes`
 **   ctba_report.c    the report: K&C + step steer + modes in one folder
-**   ctba_main.c      the `ctba` command
-** Every command takes the common options parsed by ctba_ctx_parse().  Status codes are the
-** engine's (bg_status); messages go into the caller's buffer.  Nothing here writes state
-** equations by hand: the equations of every composition come out of the engine.
+**   ctba_cmd.c       the commands static, equations, graph, params and step-steer
+**   ctba_main.c      the `ctba` command line (getopt_long), the common options into ctba_ctx
+**   ctba_table.c ctba_mat.c ctba_plot.c ctba_html.c ctba_progress.c   the outputs (ctba_out.h)
+** The application includes only the public headers (bg.h, bg_cli.h) and its own.  Status
+** codes are the engine's (bg_status); messages go into the caller's buffer.  Nothing here
+** writes state equations by hand: the equations of every composition come out of the engine.
 */
 #ifndef CTBA_H
 #define CTBA_H
 
 #include "bg.h"
+#include "bg_cli.h"
 #include "ctba_params.h"
 
 #include <stddef.h>
@@ -30,10 +38,26 @@ typedef struct {
   int quiet;                 /* --quiet: no progress, no chatter */
 } ctba_ctx;
 
-/* Parse the common options out of argv (they may appear anywhere); the rest is left in
-** argv[0..*argc) in order.  Applies --params and --set to ctx->params (created here), then
-** validates it.  Returns 0, or prints the error to stderr and returns nonzero. */
-int ctba_ctx_parse(ctba_ctx *ctx, int *argc, char **argv);
+/* The options of one command after the command line was read (getopt_long, ctba_main.c):
+** the command's own options in the order given, each with its value (NULL for a flag), and the
+** operands.  The common options are in the ctba_ctx. */
+typedef enum {
+  CTBA_OPT_SPEED = 256, CTBA_OPT_STEER, CTBA_OPT_RAMP, CTBA_OPT_T_END, CTBA_OPT_T_STEP, CTBA_OPT_SPEED_GAIN,
+  CTBA_OPT_DT, CTBA_OPT_STEPS, CTBA_OPT_MEASURED, CTBA_OPT_LATEX, CTBA_OPT_RIG
+} ctba_opt_id;
+typedef struct {
+  ctba_opt_id id;
+  const char *name;          /* "--speed", for messages */
+  const char *arg;
+} ctba_opt;
+#define CTBA_MAX_OPTS 64
+typedef struct {
+  ctba_opt opt[CTBA_MAX_OPTS];
+  int nopt;
+  char **pos;                /* operands */
+  int npos;
+} ctba_args;
+
 void ctba_ctx_free(ctba_ctx *ctx);
 
 /* Build and compile a composition ("vehicle.bg", "rig.bg", or any file of the model folder)
@@ -107,8 +131,7 @@ int ctba_kc_run_tests(const ctba_ctx *ctx, const ctba_kc_test *tests, int ntests
 ** measured data) "comparison" go into its currently open object; when table is not NULL the
 ** metrics (and comparison) table is printed there.  The measured file is checked completely
 ** first: a bad file is refused with "FILE:LINE:COL: error: ..." in err and nothing written. */
-typedef struct ctba_json ctba_json;     /* ctba_out.h */
-int ctba_kc_write(const ctba_ctx *ctx, const ctba_kc_result *res, int nres, const char *dir, const char *measured_csv, ctba_json *json, FILE *table, char *err, size_t errlen);
+int ctba_kc_write(const ctba_ctx *ctx, const ctba_kc_result *res, int nres, const char *dir, const char *measured_csv, bg_json *json, FILE *table, char *err, size_t errlen);
 
 /* Step steer (ctba_dyn.c). */
 typedef struct {
@@ -141,11 +164,10 @@ int ctba_step_steer_sim(bg_model *m, const ctba_step_opts *o, ctba_step_result *
 void ctba_step_result_free(ctba_step_result *r);   /* accepts NULL; frees hist */
 /* Look up a metric by JSON key: its value, or NaN. */
 double ctba_step_metric(const ctba_step_result *r, const char *key);
-typedef struct ctba_json ctba_json;     /* ctba_out.h */
 /* Write the time histories (DIR/step_steer.csv, .mat), the figures (step_steer.png/.svg,
 ** step_steer_tyres.png/.svg) and, when json is not NULL, the members "metrics", "run" and
 ** "files" into json's currently open object. */
-int ctba_step_write(const ctba_step_result *r, const char *dir, ctba_json *json, char *err, size_t errlen);
+int ctba_step_write(const ctba_step_result *r, const char *dir, bg_json *json, char *err, size_t errlen);
 
 /* ISO 7401 analysis of one response channel y(t), n samples: t0 is the instant the input
 ** reaches 50 % of its final value; steady = mean over [t_end - 0.5 s, t_end]; response time =
@@ -178,11 +200,15 @@ typedef struct {
 } ctba_mode;
 int ctba_modes_run(const ctba_ctx *ctx, double speed_kph, ctba_mode **modes, int *nmodes, char *err, size_t errlen);
 
-/* Commands (argv excludes the command word; common options already removed). */
-int ctba_cmd_modes(ctba_ctx *ctx, int argc, char **argv);
-int ctba_cmd_kc(ctba_ctx *ctx, int argc, char **argv);
-int ctba_cmd_step_steer(ctba_ctx *ctx, int argc, char **argv);
-int ctba_cmd_simulate(ctba_ctx *ctx, int argc, char **argv);
-int ctba_cmd_report(ctba_ctx *ctx, int argc, char **argv);
+/* Commands: 0, 1 (a model or input error, message on stderr) or 2 (usage). */
+int ctba_cmd_modes(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_kc(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_step_steer(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_simulate(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_report(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_static(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_equations(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_graph(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_params(ctba_ctx *ctx, const ctba_args *a);
 
 #endif

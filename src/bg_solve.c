@@ -7,7 +7,8 @@
 ** weights, read only when a run fails) and a dense matrix with its LU solver; all are made once
 ** and a run only calls CVodeReInit, so many short runs cost no allocation.  The linear solver
 ** is a small SUNDIALS direct solver of our own (LU in place, reciprocal pivots): its solve is
-** the hot loop of a step, and SUNLinSol_Dense's is twice as slow.  CVODE's Jacobian storage
+** the hot loop of a step, and with SUNLinSol_Dense instead the 4 s step steer takes 16 % longer
+** (docs/performance.md).  CVODE's Jacobian storage
 ** is the same dense column-major layout as bg_ode's J[i + j*n], so the user's Jacobian is
 ** written straight into it.  CVODE's and KINSOL's error handlers copy the message
 ** into the object instead of printing it; failures become one line in the caller's buffer
@@ -1175,6 +1176,49 @@ static int pseudo_inverse(int m, int n, const double *A, double *pinv) {
   return rc;
 }
 
+/* b = [-D f; U^T D (x0 - x)]: the right-hand side of the stacked Newton system (n + k rows). */
+static void eq_stacked_rhs(int n, int k, const double *D, const double *f, const double *U, const double *x0,
+                           const double *x, double *b) {
+  for (int i = 0; i < n; i++) b[i] = -D[i] * f[i];
+  for (int c = 0; c < k; c++) {
+    double acc = 0;
+    for (int j = 0; j < n; j++) acc += U[(size_t)j + (size_t)c * n] * D[j] * (x0[j] - x[j]);
+    b[n + c] = acc;
+  }
+}
+
+/* b[0..n) = pinv b, the cached pseudo-inverse (n x m) times the stacked right-hand side. */
+static void eq_pinv_step(const double *pinv, int n, int m, double *b, double *scratch) {
+  for (int i = 0; i < n; i++) {
+    double acc = 0;
+    for (int j = 0; j < m; j++) acc += pinv[(size_t)i + (size_t)j * n] * b[j];
+    scratch[i] = acc;
+  }
+  memcpy(b, scratch, (size_t)n * sizeof *b);
+}
+
+/* The damped step x + lambda b / D, lambda halved until the scaled residual drops (or is below
+** ftol): 1 with x, f and *lambda updated, 0 when no step of 30 does. */
+static int eq_damped_step(eq_ctx *e, int n, const double *D, const double *b, double ftol, double *x, double *f,
+                          double *xt, double *ft, double *lambda_out) {
+  double f0 = 0;
+  for (int i = 0; i < n; i++) f0 += D[i] * D[i] * f[i] * f[i];
+  double lambda = 1;
+  for (int ls = 0; ls < 30; ls++, lambda *= 0.5) {
+    for (int i = 0; i < n; i++) xt[i] = x[i] + lambda * b[i] / D[i];
+    if (eq_f(e, xt, ft)) continue;
+    double f1 = 0;
+    for (int i = 0; i < n; i++) f1 += D[i] * D[i] * ft[i] * ft[i];
+    if (f1 < f0 || max_abs(ft, n) <= ftol) {
+      memcpy(x, xt, (size_t)n * sizeof *x);
+      memcpy(f, ft, (size_t)n * sizeof *f);
+      *lambda_out = lambda;
+      return 1;
+    }
+  }
+  return 0;
+}
+
 int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const double *scale, double ftol,
                               bg_eq_cache *cache, char *err, size_t errlen) {
   int n = ode ? ode->n : 0, rc = 0, k = 0;
@@ -1228,18 +1272,8 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
     }
     if (cached && cache->k == k) {
       /* same matrix as the cached one: the step is a product with its pseudo-inverse */
-      for (int i = 0; i < n; i++) b[i] = -D[i] * f[i];
-      for (int c = 0; c < k; c++) {
-        double acc = 0;
-        for (int j = 0; j < n; j++) acc += U[(size_t)j + (size_t)c * n] * D[j] * (x0[j] - x[j]);
-        b[n + c] = acc;
-      }
-      for (int i = 0; i < n; i++) {
-        double acc = 0;
-        for (int j = 0; j < m; j++) acc += cache->pinv[(size_t)i + (size_t)j * n] * b[j];
-        xt[i] = acc;
-      }
-      memcpy(b, xt, (size_t)n * sizeof *b);
+      eq_stacked_rhs(n, k, D, f, U, x0, x, b);
+      eq_pinv_step(cache->pinv, n, m, b, xt);
       goto step;
     }
     if (!s) {   /* dgelsd workspace for the m x n system */
@@ -1260,12 +1294,7 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
       for (int i = 0; i < n; i++) A[(size_t)i + (size_t)j * m] = Js[(size_t)i + (size_t)j * n];
       for (int c = 0; c < k; c++) A[(size_t)(n + c) + (size_t)j * m] = U[(size_t)j + (size_t)c * n];
     }
-    for (int i = 0; i < n; i++) b[i] = -D[i] * f[i];
-    for (int c = 0; c < k; c++) {
-      double acc = 0;
-      for (int j = 0; j < n; j++) acc += U[(size_t)j + (size_t)c * n] * D[j] * (x0[j] - x[j]);
-      b[n + c] = acc;
-    }
+    eq_stacked_rhs(n, k, D, f, U, x0, x, b);
     if (cache && iter == 0) {   /* remember this matrix and its pseudo-inverse for the next call */
       if (pseudo_inverse(m, n, A, cache->pinv) == 0) {
         memcpy(cache->Js, Js, nn * sizeof *Js);
@@ -1282,26 +1311,11 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
     }
   step:;
     /* damped step in x = D^-1 y */
-    double f0 = 0;
-    for (int i = 0; i < n; i++) f0 += D[i] * D[i] * f[i] * f[i];
-    double lambda = 1;
-    int accepted = 0;
-    for (int ls = 0; ls < 30; ls++, lambda *= 0.5) {
-      for (int i = 0; i < n; i++) xt[i] = x[i] + lambda * b[i] / D[i];
-      if (eq_f(&e, xt, ft)) continue;
-      double f1 = 0;
-      for (int i = 0; i < n; i++) f1 += D[i] * D[i] * ft[i] * ft[i];
-      if (f1 < f0 || max_abs(ft, n) <= ftol) {
-        accepted = 1;
-        break;
-      }
-    }
-    if (!accepted) {
+    double lambda;
+    if (!eq_damped_step(&e, n, D, b, ftol, x, f, xt, ft, &lambda)) {
       why = "no Newton step reduces the residual";
       goto fail;
     }
-    memcpy(x, xt, (size_t)n * sizeof *x);
-    memcpy(f, ft, (size_t)n * sizeof *f);
     if (max_abs(f, n) <= ftol) goto ok;
     double step = 0, size = 0;
     for (int i = 0; i < n; i++) {

@@ -78,7 +78,7 @@ check "simulate --json: valid JSON" json_ok "$LOG"
 
 # ---- bg simulate: a pulse between output times --------------------------------------------
 # examples/pulse.bg: q = A w = 0.02 after the pulse, on the default grid and on a 2-row one
-for dt in "" "--dt-out 0.5"; do
+for dt in "" "--dt-out 0.5" "--dt-out 0.5 --h-max inf" "--h-max 0.01"; do
   LOG=$TMP/pulse.json
   "$BG" simulate "$EX/pulse.bg" --t-end 1 $dt --json > "$LOG" 2> "$TMP/pulse.err"
   check "simulate pulse.bg ${dt:-(default grid)}: q = A w" python3 - "$LOG" <<'PY'
@@ -87,6 +87,11 @@ q = json.load(open(sys.argv[1]))["states"]["q_cap"]
 sys.exit(0 if abs(q - 0.02) < 1e-9 else 1)   # rtol 1e-8 of 0.02, and a constant rate is exact
 PY
 done
+
+LOG=$TMP/hmax.err
+"$BG" simulate "$EX/pulse.bg" --t-end 1 --h-max 0 > /dev/null 2> "$LOG"
+check "simulate --h-max 0: refused with exit 2" [ $? -eq 2 ]
+check "simulate --h-max 0: says why" grep -q "h-max must be positive" "$LOG"
 
 # ---- bg modes ----------------------------------------------------------------------------
 LOG=$TMP/modes.json
@@ -153,6 +158,58 @@ cc -std=c11 -Wall -c "$LOG" -o "$TMP/qc.o" > "$TMP/cc.log" 2>&1
 rc=$?
 LOG=$TMP/cc.log
 check "emit-c: output compiles with cc -c" [ $rc -eq 0 ]
+
+# ---- every refusal is said ----------------------------------------------------------------
+# an input whose time derivative the equations use (a capacitor across an effort source)
+printf 'param c = 2 F\nparam r = 1 ohm\ninput E = sin(t) V\nSE src e = E\nC cap c = c\nR res r = r\nC cap2 c = c\n0 v\n1 j\nbond src -> v\nbond v -> cap\nbond v -> j\nbond j -> res\nbond j -> cap2\n' > "$TMP/rate.bg"
+LOG=$TMP/rate.err
+"$BG" simulate "$TMP/rate.bg" --t-end 1 --set E=1 > /dev/null 2> "$LOG"
+check "--set of an input whose rate is used: non-zero exit" [ $? -ne 0 ]
+check "--set of an input whose rate is used: the engine's message on stderr" grep -q "input 'E' cannot be replaced" "$LOG"
+# a --set unit of the wrong dimension: volts declared, kilograms given
+printf 'param V = 12 V\nparam r = 2 ohm\nparam c = 0.25 F\nSE src e = V\nR res r = r\nC cap c = c\n1 j\nbond src -> j\nbond j -> res\nbond j -> cap\n' > "$TMP/volts.bg"
+LOG=$TMP/volts.err
+"$BG" simulate "$TMP/volts.bg" --t-end 1 --set V=3kg > "$TMP/volts.out" 2> "$LOG"
+check "--set V=3kg on a parameter in volts: non-zero exit" [ $? -ne 0 ]
+check "--set V=3kg: --set:1:4: error: naming the unit" grep -q "^--set:1:4: error: bad unit 'kg' for 'V'" "$LOG"
+"$BG" simulate "$TMP/volts.bg" --t-end 1 --set V=3000mV > "$TMP/volts.out" 2> "$LOG"
+check "--set V=3000mV: accepted" [ $? -eq 0 ]
+"$BG" simulate "$TMP/volts.bg" --t-end 1 --set Vv=3 > /dev/null 2> "$LOG"
+check "--set of a mistyped name: did you mean" grep -q "did you mean 'V'" "$LOG"
+
+# ---- the command line: --help, --version, misplaced and mistyped words --------------------
+for c in check equations simulate modes dot emit-c explain; do
+  LOG=$TMP/help_$c.out
+  "$BG" $c --help > "$LOG" 2>&1
+  check "bg $c --help: exit 0 and usage" sh -c "[ $? -eq 0 ] && grep -q '^usage: bg $c' '$LOG'"
+done
+LOG=$TMP/version.out
+"$BG" --version > "$LOG" 2>&1
+check "bg --version: exit 0" sh -c "[ $? -eq 0 ] && grep -q '^bg [0-9]' '$LOG'"
+"$BG" simulate --version > "$LOG" 2>&1
+check "bg simulate --version: exit 0" sh -c "[ $? -eq 0 ] && grep -q '^bg [0-9]' '$LOG'"
+LOG=$TMP/before.err
+"$BG" --json modes "$EX/msd.bg" > /dev/null 2> "$LOG"
+check "an option before the command word: exit 2 with a hint" sh -c "[ $? -eq 2 ] && grep -q 'goes after the command word' '$LOG'"
+LOG=$TMP/typo.err
+"$BG" simulat "$EX/msd.bg" > /dev/null 2> "$LOG"
+check "a mistyped command: did you mean" sh -c "[ $? -eq 2 ] && grep -q \"did you mean 'simulate'\" '$LOG'"
+"$BG" simulate "$EX/msd.bg" --t-edn 1 > /dev/null 2> "$LOG"
+check "a mistyped option: did you mean" sh -c "[ $? -eq 2 ] && grep -q \"did you mean '--t-end'\" '$LOG'"
+"$BG" check "$EX/msd.bg" --json > /dev/null 2> "$LOG"
+check "an option the command does not take: refused" [ $? -eq 2 ]
+
+# ---- output files: a destination that is not a regular file is refused, nothing left behind ----
+echo keep > "$TMP/target.txt"
+ln -s "$TMP/target.txt" "$TMP/link.csv"
+LOG=$TMP/link.err
+"$BG" simulate "$EX/msd.bg" --t-end 1 --out "$TMP/link.csv" > /dev/null 2> "$LOG"
+check "--out to a symbolic link: refused" [ $? -ne 0 ]
+check "--out to a symbolic link: the link and its target untouched" sh -c "[ -L '$TMP/link.csv' ] && [ \"\$(cat '$TMP/target.txt')\" = keep ]"
+mkdir "$TMP/outdir"
+"$BG" emit-c "$EX/msd.bg" --out "$TMP/outdir" > /dev/null 2> "$LOG"
+check "--out to a folder: refused with a message" sh -c "[ $? -ne 0 ] && grep -q 'is a directory' '$LOG'"
+check "no temporary left beside the outputs" sh -c "! ls -A '$TMP' | grep -q '^\.'"
 
 echo "$PASS passed, $FAIL failed"
 [ "$FAIL" -eq 0 ]

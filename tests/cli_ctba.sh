@@ -74,12 +74,37 @@ check "report: report.json" 'jq_py "$T/rep/report.json" "all(k in d for k in (\"
 check "report: summary on stdout" 'grep -q "index.html" "$T/rep.txt"'
 check "report: bump steer zero to round-off printed as 0" 'grep -q "bump steer (toe-in +)  *0  deg/m" "$T/rep.txt"'
 check "report: svg and kc.json linked" 'grep -q "href=\"kc_bump.svg\"" "$T/rep/index.html" && grep -q "href=\"kc.json\"" "$T/rep/index.html" && grep -q "href=\"step_steer.svg\"" "$T/rep/index.html"'
+check "report: the single-track reference beside the step steer" 'grep -q "<td>steady yaw rate</td><td>[0-9.]*</td><td>deg/s</td><td>[0-9]" "$T/rep/index.html"'
 check "report: no temporaries" '[ -z "$(ls -A "$T/rep" | grep "^\.")" ]'
 check "report: images referenced exist" 'for p in $(grep -o "src=\"[^\"]*\"" "$T/rep/index.html" | sed "s/src=\"//;s/\"//"); do [ -f "$T/rep/$p" ] || exit 1; done'
 "$CTBA" report --out "$T/rep_bad" --quiet --set k_nonsense=3 >"$T/out" 2>"$T/err"
 rc=$?
 check "failing report: exit != 0" '[ $rc -ne 0 ]'
 check "failing report: no content" '[ ! -d "$T/rep_bad" ] || [ -z "$(ls -A "$T/rep_bad")" ]'
+
+# ---- a scenario's CSV series with a line longer than 1 KB: read whole, not cut at 1024 bytes ----
+printf 'duration 1 s\nspeed 65 km/h\nsteer csv long.csv unit=deg\n' >"$T/long.scn"
+{ printf 't, deg\n0, 0\n'; printf '0.5, 1   # %s\n' "$(head -c 1500 /dev/zero | tr '\0' c)"; printf '1, 1\n'; } >"$T/long.csv"
+"$CTBA" simulate "$T/long.scn" --out "$T/long" --quiet >"$T/out" 2>"$T/err"
+check "scenario CSV with a 1.5 KB line" '[ $? -eq 0 ] && [ -s "$T/long/long.csv" ]'
+
+# ---- the command line: --help, --version, options before the command word, did-you-mean ----
+for c in report kc step-steer simulate modes static equations graph params; do
+  "$CTBA" $c --help >"$T/help.out" 2>&1
+  check "ctba $c --help" '[ $? -eq 0 ] && grep -q "^usage: ctba $c" "$T/help.out"'
+done
+"$CTBA" --version >"$T/out" 2>&1; check "ctba --version" '[ $? -eq 0 ] && grep -q "^ctba [0-9]" "$T/out"'
+"$CTBA" kc --version >"$T/out" 2>&1; check "ctba kc --version" '[ $? -eq 0 ] && grep -q "^ctba [0-9]" "$T/out"'
+"$CTBA" --json static >"$T/static2.json" 2>"$T/err"
+check "a common option before the command word is accepted" '[ $? -eq 0 ] && cmp -s "$T/static.json" "$T/static2.json"'
+"$CTBA" --speed 100 modes >"$T/out" 2>"$T/err"
+check "a command option before the command word: exit 2, hint" '[ $? -eq 2 ] && grep -q "goes after the command word (.*ctba modes --speed" "$T/err"'
+"$CTBA" stati >"$T/out" 2>"$T/err"
+check "a mistyped command: did you mean" '[ $? -eq 2 ] && grep -q "did you mean .static." "$T/err"'
+"$CTBA" modes --sped 100 >"$T/out" 2>"$T/err"
+check "a mistyped option: did you mean" '[ $? -eq 2 ] && grep -q "did you mean .--speed." "$T/err"'
+"$CTBA" static --latex >"$T/out" 2>"$T/err"
+check "an option the command does not take: exit 2" '[ $? -eq 2 ] && grep -q "no option .--latex." "$T/err"'
 
 echo "$pass passed, $fail failed"
 [ "$fail" -eq 0 ]
