@@ -25,7 +25,9 @@
 #include <time.h>
 #include <unistd.h>
 
-#include "bg_expr.h"
+#include "bg_dag.h"
+#include "bg_emit.h"
+#include "bg_tape.h"
 
 typedef int (*rhs_fn)(double t, const double *x, const double *p, const double *u, double *out);
 

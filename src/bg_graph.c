@@ -4,46 +4,30 @@
 ** Walks the top-level statements and, for every `use`, the subsystem's statements in a child
 ** scope, declaring parameters, inputs, outputs, nodes (elements and junctions) and instances as
 ** symbols of their scope, then resolves bonds and ports.  The result is flat: nodes and bonds
-** in arrays on the model, names flattened with dots ("front.mus").  Expressions stay as trees
+** in arrays on the graph, names flattened with dots ("front.mus").  Each scope indexes its
+** symbols by name in a bg_map.  Expressions stay as trees
 ** tied to their scope; the equation builder resolves them once causality is known.
 ** Parameters and inputs a subsystem uses without declaring are found by climbing to the
 ** instantiating scopes (dynamic scope), so one set of top-level parameters serves a vehicle.
 */
-#define _XOPEN_SOURCE 700   /* realpath */
-#include "bg_int.h"
+#include "bg_graph.h"
 
-#include <limits.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
-#include <sys/stat.h>
-#include <unistd.h>
 
-static const struct { const char *text; int ports; const char *syn; } ekinds[] = {
-#define X(id, text, ports, syn) {text, ports, syn},
-    BG_ELEM_KINDS(X)
-#undef X
-};
+typedef struct {
+  bg_graph *g;
+  const bg_subsys_table *subs;
+  bg_units_ref *units;
+  bg_err *err;
+} elab;
 
-const char *bg_ekind_text(bg_ekind k) { return ekinds[k].text; }
-const char *bg_ekind_synopsis(bg_ekind k) { return ekinds[k].syn; }
-
-int bg_grow(void **arr, int *cap, int need, size_t elem) {
-  if (need <= *cap) return 0;
-  int nc = *cap ? *cap * 2 : 8;
-  while (nc < need) nc *= 2;
-  void *p = bg_realloc(*arr, (size_t)nc * elem);
-  if (!p) return BG_ENOMEM;
-  *arr = p;
-  *cap = nc;
-  return 0;
-}
-
-static int oom(bg_model *m) { return bg_error(m, BG_ENOMEM, NULL, "out of memory"); }
+static int oom(elab *m) { return bg_err_oom(m->err); }
 
 /* ---- scopes ----------------------------------------------------------------------------- */
 
-static bg_scope *scope_new(bg_model *m, bg_scope *parent, const char *inst, bg_subsys *def) {
+static bg_scope *scope_new(elab *m, bg_scope *parent, const char *inst, bg_subsys *def) {
   bg_scope *s = bg_calloc(1, sizeof *s);
   if (!s) return NULL;
   size_t n = parent ? strlen(parent->prefix) + strlen(inst) + 2 : 1;
@@ -56,8 +40,8 @@ static bg_scope *scope_new(bg_model *m, bg_scope *parent, const char *inst, bg_s
   else s->prefix[0] = 0;
   s->parent = parent;
   s->def = def;
-  s->next_alloc = m->scopes;
-  m->scopes = s;
+  s->next_alloc = m->g->scopes;
+  m->g->scopes = s;
   return s;
 }
 
@@ -66,70 +50,46 @@ static const char *symkind_text(bg_sym_kind k) {
   return t[k];
 }
 
-unsigned bg_name_hash(const char *s, size_t len) {
-  unsigned h = 2166136261u;
-  for (size_t i = 0; i < len; i++) h = (h ^ (unsigned char)s[i]) * 16777619u;
-  return h;
+typedef struct {
+  const bg_scope *s;
+  const char *name;
+  size_t len;
+} sym_key;
+
+static int sym_eq(const void *ctx, int val) {
+  const sym_key *k = ctx;
+  const char *y = k->s->syms[val].name;
+  return strncmp(y, k->name, k->len) == 0 && y[k->len] == 0;
 }
 
 static bg_sym *local(bg_scope *s, const char *name, size_t len) {
-  if (!s->hcap) return NULL;
-  unsigned mask = (unsigned)s->hcap - 1, hv = bg_name_hash(name, len);
-  for (unsigned h = hv & mask;; h = (h + 1) & mask) {
-    int k = s->hash[h].k;
-    if (!k) return NULL;
-    if (s->hash[h].hash != hv) continue;
-    bg_sym *y = &s->syms[k - 1];
-    if (strncmp(y->name, name, len) == 0 && y->name[len] == 0) return y;
-  }
+  sym_key k = {s, name, len};
+  int i = bg_map_find(&s->index, bg_hash_str(name, len), sym_eq, &k);
+  return i < 0 ? NULL : &s->syms[i];
 }
 
-/* (Re)build the hash index with capacity cap (a power of two above 2 nsyms). */
-static int rehash(bg_scope *s, int cap) {
-  bg_symslot *h = bg_calloc((size_t)cap, sizeof *h);
-  if (!h) return BG_ENOMEM;
-  unsigned mask = (unsigned)cap - 1;
-  for (int i = 0; i < s->hcap; i++) { /* the old slots carry the hashes */
-    if (!s->hash[i].k) continue;
-    unsigned k = s->hash[i].hash & mask;
-    while (h[k].k) k = (k + 1) & mask;
-    h[k] = s->hash[i];
-  }
-  bg_free(s->hash);
-  s->hash = h;
-  s->hcap = cap;
-  return 0;
-}
-
-static int declare(bg_model *m, bg_scope *s, const char *name, bg_sym_kind kind, int index, bg_scope *inst,
+static int declare(elab *m, bg_scope *s, const char *name, bg_sym_kind kind, int index, bg_scope *inst,
                    const bg_loc *loc) {
   size_t len = strlen(name);
   bg_sym *old = local(s, name, len);
   if (old)
-    return bg_error(m, BG_ENAME, loc, "duplicate name '%s': already a %s in this %s", name, symkind_text(old->kind),
+    return bg_err_set(m->err, BG_ENAME, loc, "duplicate name '%s': already a %s in this %s", name, symkind_text(old->kind),
                     s->def ? "subsystem" : "model");
-  if (bg_grow((void **)&s->syms, &s->capsyms, s->nsyms + 1, sizeof *s->syms)) return oom(m);
+  if (bg_mem_grow((void **)&s->syms, &s->capsyms, s->nsyms + 1, sizeof *s->syms)) return oom(m);
   bg_sym *y = &s->syms[s->nsyms];
-  y->name = bg_arena_strndup(&m->names, name, len);
+  y->name = bg_arena_strndup(&m->g->names, name, len);
   if (!y->name) return oom(m);
   y->kind = kind;
   y->index = index;
   y->scope = inst;
+  if (bg_map_add(&s->index, bg_hash_str(name, len), s->nsyms)) return oom(m);
   s->nsyms++;
-  if (2 * s->nsyms > s->hcap && rehash(s, s->hcap ? 2 * s->hcap : 16)) {
-    s->nsyms--;
-    return oom(m);
-  }
-  unsigned mask = (unsigned)s->hcap - 1, hv = bg_name_hash(name, len), k = hv & mask;
-  while (s->hash[k].k) k = (k + 1) & mask;
-  s->hash[k].k = s->nsyms;
-  s->hash[k].hash = hv;
   return 0;
 }
 
 /* Look a (possibly dotted) name up.  climb: parameters and inputs may be found in enclosing
 ** scopes.  Returns 0 and *out, or -1. */
-int bg_scope_lookup(bg_scope *s, const char *name, bg_sym **out, int climb) {
+int bg_graph_lookup(bg_scope *s, const char *name, bg_sym **out, int climb) {
   const char *dot = strchr(name, '.');
   if (!dot) {
     for (bg_scope *c = s; c; c = c->parent) {
@@ -144,12 +104,12 @@ int bg_scope_lookup(bg_scope *s, const char *name, bg_sym **out, int climb) {
   }
   bg_sym *y = local(s, name, (size_t)(dot - name));
   if (!y || y->kind != BG_SYM_SCOPE) return -1;
-  return bg_scope_lookup(y->scope, dot + 1, out, 0);
+  return bg_graph_lookup(y->scope, dot + 1, out, 0);
 }
 
-static char *flat_name(bg_model *m, bg_scope *s, const char *name) {
+static char *flat_name(elab *m, bg_scope *s, const char *name) {
   size_t np = strlen(s->prefix), nn = strlen(name);
-  char *r = bg_arena_alloc(&m->names, np + nn + 1);
+  char *r = bg_arena_alloc(&m->g->names, np + nn + 1);
   if (r) {
     memcpy(r, s->prefix, np);
     memcpy(r + np, name, nn + 1);
@@ -157,130 +117,12 @@ static char *flat_name(bg_model *m, bg_scope *s, const char *name) {
   return r;
 }
 
-/* ---- sources and imports ------------------------------------------------------------------ */
-
-static bg_source *find_source(bg_model *m, const char *name) {
-  for (bg_source *s = m->sources; s; s = s->next)
-    if (strcmp(s->name, name) == 0) return s;
-  return NULL;
-}
-
-/* Read a model file whole.  Refuses what is not a regular file (a device would never end), a
-** file over 64 MiB and a file with NUL bytes; on failure sets the model's error (at loc, if
-** given) and returns the status. */
-int bg_read_text(bg_model *m, const char *path, const bg_loc *loc, char **out) {
-  struct stat st;
-  *out = NULL;
-  if (stat(path, &st) != 0) return bg_error(m, BG_EIO, loc, "cannot open '%s'", path);
-  if (!S_ISREG(st.st_mode)) return bg_error(m, BG_EIO, loc, "'%s' is not a regular file", path);
-  if (st.st_size > 64L * 1024 * 1024) return bg_error(m, BG_EIO, loc, "'%s' is too large for a model file", path);
-  FILE *f = fopen(path, "rb");
-  if (!f) return bg_error(m, BG_EIO, loc, "cannot open '%s'", path);
-  size_t cap = (size_t)st.st_size + 2, n = 0;
-  char *buf = bg_malloc(cap);
-  while (buf) {
-    size_t r = fread(buf + n, 1, cap - n - 1, f);
-    n += r;
-    if (n + 1 < cap) break;
-    cap *= 2;   /* the file grew while being read */
-    char *nb = bg_realloc(buf, cap);
-    if (!nb) {
-      bg_free(buf);
-      buf = NULL;
-      break;
-    }
-    buf = nb;
-  }
-  int bad = ferror(f);
-  fclose(f);
-  if (!buf) return bg_error(m, BG_ENOMEM, NULL, "out of memory");
-  buf[n] = 0;
-  if (bad) {
-    bg_free(buf);
-    return bg_error(m, BG_EIO, loc, "cannot read '%s'", path);
-  }
-  if (memchr(buf, 0, n)) {
-    bg_free(buf);
-    return bg_error(m, BG_ESYNTAX, loc, "'%s' is not a text file (it contains NUL bytes)", path);
-  }
-  *out = buf;
-  return 0;
-}
-
-BG_INTERNAL int bg_add_source(bg_model *m, const char *name, const char *dir, char *text, bg_source **out) {
-  bg_source *s = bg_calloc(1, sizeof *s);
-  if (!s) {
-    bg_free(text);
-    return oom(m);
-  }
-  s->name = bg_strdup(name);
-  s->dir = bg_strdup(dir ? dir : "");
-  s->text = text;
-  if (!s->name || !s->dir) {
-    bg_free(s->name);
-    bg_free(s->dir);
-    bg_free(text);
-    bg_free(s);
-    return oom(m);
-  }
-  /* append, so the first loaded stays first */
-  bg_source **pp = &m->sources;
-  while (*pp) pp = &(*pp)->next;
-  *pp = s;
-  *out = s;
-  return 0;
-}
-
-static int do_imports(bg_model *m, bg_source *src);
-
-static int import_one(bg_model *m, bg_source *from, bg_stmt *st) {
-  /* a registered name first, then a file relative to the importing file */
-  if (find_source(m, st->name)) return 0;
-  char path[4096];
-  if (from->dir[0] && st->name[0] != '/') snprintf(path, sizeof path, "%s/%s", from->dir, st->name);
-  else snprintf(path, sizeof path, "%s", st->name);
-  if (find_source(m, path)) return 0;
-  /* the same file under another spelling ("t.bg", "./t.bg"): already loaded */
-  char want[PATH_MAX], have[PATH_MAX];
-  if (realpath(path, want))
-    for (bg_source *s = m->sources; s; s = s->next)
-      if (s->dir[0] && realpath(s->name, have) && strcmp(want, have) == 0) return 0;
-  char *text;
-  if (access(path, F_OK) != 0)
-    return bg_error(m, BG_EIO, &st->name_loc, "cannot import \"%s\": no such file or registered model", st->name);
-  int rrc = bg_read_text(m, path, &st->name_loc, &text);
-  if (rrc) return rrc;
-  char dir[4096];
-  snprintf(dir, sizeof dir, "%s", path);
-  char *slash = strrchr(dir, '/');
-  if (slash) *slash = 0;
-  else snprintf(dir, sizeof dir, ".");
-  bg_source *s;
-  int rc = bg_add_source(m, path, dir, text, &s);
-  if (rc) return rc;
-  if ((rc = bg_parse_source(m, s))) return rc;
-  return do_imports(m, s);
-}
-
-static int imports_in(bg_model *m, bg_source *src, bg_stmt *st, int n) {
-  for (int i = 0; i < n; i++) {
-    if (st[i].kind != BG_ST_IMPORT) continue;
-    int rc = import_one(m, src, &st[i]);
-    if (rc) return rc;
-  }
-  return 0;
-}
-
-static int do_imports(bg_model *m, bg_source *src) {
-  return imports_in(m, src, src->stmts, src->nstmts);
-}
-
 /* ---- elaboration ---------------------------------------------------------------------------- */
 
-static int add_node(bg_model *m, bg_scope *s, bg_stmt *st) {
-  if (strchr(st->name, '.')) return bg_error(m, BG_ENAME, &st->name_loc, "element name '%s' cannot contain '.'", st->name);
-  if (bg_grow((void **)&m->nodes, &m->capnodes, m->nnodes + 1, sizeof *m->nodes)) return oom(m);
-  bg_node_t *n = &m->nodes[m->nnodes];
+static int add_node(elab *m, bg_scope *s, bg_stmt *st) {
+  if (strchr(st->name, '.')) return bg_err_set(m->err, BG_ENAME, &st->name_loc, "element name '%s' cannot contain '.'", st->name);
+  if (bg_mem_grow((void **)&m->g->nodes, &m->g->capnodes, m->g->nnodes + 1, sizeof *m->g->nodes)) return oom(m);
+  bg_node_t *n = &m->g->nodes[m->g->nnodes];
   memset(n, 0, sizeof *n);
   n->kind = st->ekind;
   n->name = flat_name(m, s, st->name);
@@ -288,10 +130,10 @@ static int add_node(bg_model *m, bg_scope *s, bg_stmt *st) {
   n->loc = st->name_loc;
   n->scope = s;
   n->law = st->law;
-  if (ekinds[st->ekind].ports == -2) n->matrix = st->matrix;
+  if (bg_ekind_ports(st->ekind) == -2) n->matrix = st->matrix;
   else n->law_ax = st->expr;
   n->state0 = -1;
-  int ports = ekinds[st->ekind].ports;
+  int ports = bg_ekind_ports(st->ekind);
   if (ports == -2) ports = st->n;
   if (ports < 0) ports = 0;
   n->n = ports;
@@ -301,8 +143,8 @@ static int add_node(bg_model *m, bg_scope *s, bg_stmt *st) {
   }
   int *pb = bg_ports(n);
   for (int k = 0; k < ports; k++) pb[k] = -1;
-  m->nnodes++;
-  return declare(m, s, st->name, BG_SYM_NODE, m->nnodes - 1, NULL, &st->name_loc);
+  m->g->nnodes++;
+  return declare(m, s, st->name, BG_SYM_NODE, m->g->nnodes - 1, NULL, &st->name_loc);
 }
 
 /* Room for one more bond on junction nd: small[] first, then a block whose capacity is the
@@ -317,12 +159,10 @@ static int jbond_room(bg_node_t *nd) {
   return 0;
 }
 
-static bg_subsys *find_sub(bg_model *m, const char *name) { return bg_subsys_find(m, name); }
-
-static int add_param(bg_model *m, bg_scope *s, const char *name, bg_ax *ax, bg_scope *axscope, const char *unit,
+static int add_param(elab *m, bg_scope *s, const char *name, bg_ax *ax, bg_scope *axscope, const char *unit,
                      const bg_loc *loc) {
-  if (bg_grow((void **)&m->params, &m->capparams, m->nparams + 1, sizeof *m->params)) return oom(m);
-  bg_param *p = &m->params[m->nparams];
+  if (bg_mem_grow((void **)&m->g->params, &m->g->capparams, m->g->nparams + 1, sizeof *m->g->params)) return oom(m);
+  bg_param *p = &m->g->params[m->g->nparams];
   memset(p, 0, sizeof *p);
   p->name = flat_name(m, s, name);
   if (!p->name) return oom(m);
@@ -331,32 +171,31 @@ static int add_param(bg_model *m, bg_scope *s, const char *name, bg_ax *ax, bg_s
   p->unit = (char *)(unit ? unit : "");
   p->loc = *loc;
   p->factor = 1;
-  p->ex = BG_EX_NONE;
-  m->nparams++;
-  return declare(m, s, name, BG_SYM_PARAM, m->nparams - 1, NULL, loc);
+  m->g->nparams++;
+  return declare(m, s, name, BG_SYM_PARAM, m->g->nparams - 1, NULL, loc);
 }
 
-static int unit_factor(bg_model *m, const char *unit, const bg_loc *loc, double *factor, double *offset) {
+static int unit_factor(elab *m, const char *unit, const bg_loc *loc, double *factor, double *offset) {
   *factor = 1;
   *offset = 0;
   if (!unit || !unit[0]) return 0;
   char err[256];
   double z, one;
   bg_units *u;
-  int rc = bg_model_units_get(m, &u, err, sizeof err);
-  if (rc) return bg_error(m, rc, loc, "%s", err);
+  int rc = bg_units_ref_get(m->units, &u, err, sizeof err);
+  if (rc) return bg_err_set(m->err, rc, loc, "%s", err);
   if (bg_units_to_si(u, 0.0, unit, NULL, &z, err, sizeof err) || bg_units_to_si(u, 1.0, unit, NULL, &one, err, sizeof err))
-    return bg_error(m, BG_EUNIT, loc, "bad unit '%s': %s", unit, err);
+    return bg_err_set(m->err, BG_EUNIT, loc, "bad unit '%s': %s", unit, err);
   *offset = z;
   *factor = one - z;
   return 0;
 }
 
-static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *args_use, bg_scope *args_scope);
-static int elab_init(bg_model *m, bg_scope *s, const bg_stmt *t);
+static int elab_scope(elab *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *args_use, bg_scope *args_scope);
+static int elab_init(elab *m, bg_scope *s, const bg_stmt *t);
 
 /* Declarations of one scope, then its instances, then its connections. */
-static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use, bg_scope *use_scope) {
+static int elab_scope(elab *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use, bg_scope *use_scope) {
   int rc;
   /* pass 1: declarations */
   for (int i = 0; i < n; i++) {
@@ -377,13 +216,13 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
             }
         }
         if ((rc = add_param(m, s, t->name, ax, axs, unit, &loc))) return rc;
-        bg_param *p = &m->params[m->nparams - 1];
+        bg_param *p = &m->g->params[m->g->nparams - 1];
         if ((rc = unit_factor(m, p->unit, &t->unit_loc, &p->factor, &p->offset))) return rc;
         break;
       }
       case BG_ST_INPUT: {
-        if (bg_grow((void **)&m->inputs, &m->capinputs, m->ninputs + 1, sizeof *m->inputs)) return oom(m);
-        bg_input *u = &m->inputs[m->ninputs];
+        if (bg_mem_grow((void **)&m->g->inputs, &m->g->capinputs, m->g->ninputs + 1, sizeof *m->g->inputs)) return oom(m);
+        bg_input *u = &m->g->inputs[m->g->ninputs];
         memset(u, 0, sizeof *u);
         u->name = flat_name(m, s, t->name);
         if (!u->name) return oom(m);
@@ -391,15 +230,14 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
         u->scope = s;
         u->unit = t->unit;
         u->loc = t->name_loc;
-        u->ex = BG_EX_NONE;
-        m->ninputs++;
+        m->g->ninputs++;
         if ((rc = unit_factor(m, t->unit, &t->unit_loc, &u->factor, &u->offset))) return rc;
-        if ((rc = declare(m, s, t->name, BG_SYM_INPUT, m->ninputs - 1, NULL, &t->name_loc))) return rc;
+        if ((rc = declare(m, s, t->name, BG_SYM_INPUT, m->g->ninputs - 1, NULL, &t->name_loc))) return rc;
         break;
       }
       case BG_ST_OUTPUT: {
-        if (bg_grow((void **)&m->outputs, &m->capoutputs, m->noutputs + 1, sizeof *m->outputs)) return oom(m);
-        bg_output *o = &m->outputs[m->noutputs];
+        if (bg_mem_grow((void **)&m->g->outputs, &m->g->capoutputs, m->g->noutputs + 1, sizeof *m->g->outputs)) return oom(m);
+        bg_output *o = &m->g->outputs[m->g->noutputs];
         memset(o, 0, sizeof *o);
         o->name = flat_name(m, s, t->name);
         if (!o->name) return oom(m);
@@ -407,10 +245,9 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
         o->scope = s;
         o->unit = t->unit;
         o->loc = t->name_loc;
-        o->ex = BG_EX_NONE;
-        m->noutputs++;
+        m->g->noutputs++;
         if ((rc = unit_factor(m, t->unit, &t->unit_loc, &o->factor, &o->offset))) return rc;
-        if ((rc = declare(m, s, t->name, BG_SYM_OUTPUT, m->noutputs - 1, NULL, &t->name_loc))) return rc;
+        if ((rc = declare(m, s, t->name, BG_SYM_OUTPUT, m->g->noutputs - 1, NULL, &t->name_loc))) return rc;
         break;
       }
       case BG_ST_ELEM:
@@ -423,7 +260,7 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
     for (int k = 0; k < use->n; k++) {
       bg_sym *y = local(s, use->args[k].name, strlen(use->args[k].name));
       if (!y || y->kind != BG_SYM_PARAM)
-        return bg_error(m, BG_ENAME, &use->args[k].loc, "subsystem '%s' has no parameter '%s'", use->target,
+        return bg_err_set(m->err, BG_ENAME, &use->args[k].loc, "subsystem '%s' has no parameter '%s'", use->target,
                         use->args[k].name);
     }
   }
@@ -431,16 +268,16 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
   for (int i = 0; i < n; i++) {
     bg_stmt *t = &st[i];
     if (t->kind != BG_ST_USE) continue;
-    bg_subsys *def = find_sub(m, t->target);
-    if (!def) return bg_error(m, BG_ENAME, &t->target_loc, "unknown subsystem '%s' (define it or import its file)", t->target);
+    bg_subsys *def = bg_parse_find_subsys(m->subs, t->target);
+    if (!def) return bg_err_set(m->err, BG_ENAME, &t->target_loc, "unknown subsystem '%s' (define it or import its file)", t->target);
     int depth = 0;
     for (bg_scope *c = s; c; c = c->parent) depth++;
     if (depth > 64)
-      return bg_error(m, BG_EMODEL, &t->target_loc, "subsystems nested more than 64 deep at instance '%s'", t->name);
-    if (m->nnodes > 5000000)
-      return bg_error(m, BG_EMODEL, &t->target_loc, "the model has more than 5 000 000 elements at instance '%s'", t->name);
+      return bg_err_set(m->err, BG_EMODEL, &t->target_loc, "subsystems nested more than 64 deep at instance '%s'", t->name);
+    if (m->g->nnodes > 5000000)
+      return bg_err_set(m->err, BG_EMODEL, &t->target_loc, "the model has more than 5 000 000 elements at instance '%s'", t->name);
     for (bg_scope *c = s; c; c = c->parent)
-      if (c->def == def) return bg_error(m, BG_EMODEL, &t->target_loc, "subsystem '%s' instantiates itself", def->name);
+      if (c->def == def) return bg_err_set(m->err, BG_EMODEL, &t->target_loc, "subsystem '%s' instantiates itself", def->name);
     bg_scope *child = scope_new(m, s, t->name, def);
     if (!child) return oom(m);
     if ((rc = declare(m, s, t->name, BG_SYM_SCOPE, -1, child, &t->name_loc))) return rc;
@@ -451,8 +288,8 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
     bg_stmt *t = &st[i];
     if (t->kind == BG_ST_PORT) {
       bg_sym *y;
-      if (bg_scope_lookup(s, t->target, &y, 0) || y->kind != BG_SYM_NODE)
-        return bg_error(m, BG_ENAME, &t->target_loc, "port '%s' exposes '%s', which is not a node of subsystem '%s'",
+      if (bg_graph_lookup(s, t->target, &y, 0) || y->kind != BG_SYM_NODE)
+        return bg_err_set(m->err, BG_ENAME, &t->target_loc, "port '%s' exposes '%s', which is not a node of subsystem '%s'",
                         t->name, t->target, s->def->name);
       if (strcmp(t->name, t->target) == 0) continue;   /* already visible under that name */
       if ((rc = declare(m, s, t->name, BG_SYM_NODE, y->index, NULL, &t->name_loc))) return rc;
@@ -466,14 +303,14 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
         int idx[2], port[2];
         for (int j = 0; j < 2; j++) {
           bg_sym *y;
-          if (bg_scope_lookup(s, e[j]->ref, &y, 0) || y->kind != BG_SYM_NODE)
-            return bg_error(m, BG_ENAME, &e[j]->loc, "bond to unknown node '%s'", e[j]->ref);
+          if (bg_graph_lookup(s, e[j]->ref, &y, 0) || y->kind != BG_SYM_NODE)
+            return bg_err_set(m->err, BG_ENAME, &e[j]->loc, "bond to unknown node '%s'", e[j]->ref);
           idx[j] = y->index;
           port[j] = e[j]->port;
         }
-        if (bg_grow((void **)&m->bonds, &m->capbonds, m->nbonds + 1, sizeof *m->bonds)) return oom(m);
-        int b = m->nbonds;
-        bg_bond *bd = &m->bonds[b];
+        if (bg_mem_grow((void **)&m->g->bonds, &m->g->capbonds, m->g->nbonds + 1, sizeof *m->g->bonds)) return oom(m);
+        int b = m->g->nbonds;
+        bg_bond *bd = &m->g->bonds[b];
         memset(bd, 0, sizeof *bd);
         bd->tail = idx[0];
         bd->head = idx[1];
@@ -483,19 +320,19 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
           bd->label = flat_name(m, s, t->label);
           if (!bd->label) return oom(m);
         }
-        m->nbonds++;
-        if (idx[0] == idx[1]) return bg_error(m, BG_EMODEL, &e[0]->loc, "bond from '%s' to itself", e[0]->ref);
+        m->g->nbonds++;
+        if (idx[0] == idx[1]) return bg_err_set(m->err, BG_EMODEL, &e[0]->loc, "bond from '%s' to itself", e[0]->ref);
         for (int j = 0; j < 2; j++) {
-          bg_node_t *nd = &m->nodes[idx[j]];
+          bg_node_t *nd = &m->g->nodes[idx[j]];
           if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) {
-            if (port[j]) return bg_error(m, BG_EMODEL, &e[j]->loc, "junction '%s' has no numbered ports", nd->name);
+            if (port[j]) return bg_err_set(m->err, BG_EMODEL, &e[j]->loc, "junction '%s' has no numbered ports", nd->name);
             if (jbond_room(nd)) return oom(m);
             bg_jbonds(nd)[nd->njb++] = b;
             continue;
           }
           int p = port[j];
           if (p > nd->n)
-            return bg_error(m, BG_EMODEL, &e[j]->loc, "%s '%s' has %d port%s, not port %d", bg_ekind_synopsis(nd->kind),
+            return bg_err_set(m->err, BG_EMODEL, &e[j]->loc, "%s '%s' has %d port%s, not port %d", bg_ekind_synopsis(nd->kind),
                             nd->name, nd->n, nd->n == 1 ? "" : "s", p);
           if (!p) {
             /* power in: first free port from 1; power out: first free from the last */
@@ -507,11 +344,11 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
                 if (bg_ports(nd)[q - 1] < 0) p = q;
             }
             if (!p)
-              return bg_error(m, BG_EMODEL, &e[j]->loc, "%s '%s' already has all its %d bond%s", bg_ekind_synopsis(nd->kind),
+              return bg_err_set(m->err, BG_EMODEL, &e[j]->loc, "%s '%s' already has all its %d bond%s", bg_ekind_synopsis(nd->kind),
                               nd->name, nd->n, nd->n == 1 ? "" : "s");
           }
           if (bg_ports(nd)[p - 1] >= 0)
-            return bg_error(m, BG_EMODEL, &e[j]->loc, "port %d of %s '%s' already has a bond", p, bg_ekind_synopsis(nd->kind),
+            return bg_err_set(m->err, BG_EMODEL, &e[j]->loc, "port %d of %s '%s' already has a bond", p, bg_ekind_synopsis(nd->kind),
                             nd->name);
           bg_ports(nd)[p - 1] = b;
           if (j == 0) bd->tail_port = p;
@@ -528,33 +365,33 @@ static int elab_scope(bg_model *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use
 
 /* init := 'init' NAME '=' expr, where NAME is an I or C element, or FIELD.k for state k
 ** (1..n) of a C- or I-field. */
-static int elab_init(bg_model *m, bg_scope *s, const bg_stmt *t) {
+static int elab_init(elab *m, bg_scope *s, const bg_stmt *t) {
   bg_sym *y;
   long k = 0;
-  int found = bg_scope_lookup(s, t->name, &y, 0) == 0 && y->kind == BG_SYM_NODE;
+  int found = bg_graph_lookup(s, t->name, &y, 0) == 0 && y->kind == BG_SYM_NODE;
   const char *dot = strrchr(t->name, '.');
   if (!found && dot && dot[1] >= '1' && dot[1] <= '9' && strspn(dot + 1, "0123456789") == strlen(dot + 1) &&
       strlen(dot + 1) <= 6) {
     char *base = bg_strndup(t->name, (size_t)(dot - t->name));
     if (!base) return oom(m);
-    found = bg_scope_lookup(s, base, &y, 0) == 0 && y->kind == BG_SYM_NODE;
+    found = bg_graph_lookup(s, base, &y, 0) == 0 && y->kind == BG_SYM_NODE;
     bg_free(base);
     k = strtol(dot + 1, NULL, 10);
   }
-  if (!found) return bg_error(m, BG_ENAME, &t->name_loc, "init of unknown storage element '%s'", t->name);
-  bg_node_t *nd = &m->nodes[y->index];
+  if (!found) return bg_err_set(m->err, BG_ENAME, &t->name_loc, "init of unknown storage element '%s'", t->name);
+  bg_node_t *nd = &m->g->nodes[y->index];
   int field = nd->kind == BG_E_CF || nd->kind == BG_E_IF;
   if (k > 0 && !field)
-    return bg_error(m, BG_EMODEL, &t->name_loc, "init of '%s': only a C- or I-field has numbered states; '%s' is a %s",
+    return bg_err_set(m->err, BG_EMODEL, &t->name_loc, "init of '%s': only a C- or I-field has numbered states; '%s' is a %s",
                     t->name, nd->name, bg_ekind_synopsis(nd->kind));
   if (k == 0 && field)
-    return bg_error(m, BG_EMODEL, &t->name_loc, "init of %s '%s' needs the state's number: init %s.1 = ... (states 1..%d)",
+    return bg_err_set(m->err, BG_EMODEL, &t->name_loc, "init of %s '%s' needs the state's number: init %s.1 = ... (states 1..%d)",
                     bg_ekind_synopsis(nd->kind), t->name, t->name, nd->n);
   if (k == 0 && nd->kind != BG_E_I && nd->kind != BG_E_C)
-    return bg_error(m, BG_EMODEL, &t->name_loc, "init needs an I or C element or a field state; '%s' is a %s", t->name,
+    return bg_err_set(m->err, BG_EMODEL, &t->name_loc, "init needs an I or C element or a field state; '%s' is a %s", t->name,
                     bg_ekind_synopsis(nd->kind));
   if (k > nd->n)
-    return bg_error(m, BG_EMODEL, &t->name_loc, "init of '%s': %s '%s' has %d state%s", t->name, bg_ekind_synopsis(nd->kind),
+    return bg_err_set(m->err, BG_EMODEL, &t->name_loc, "init of '%s': %s '%s' has %d state%s", t->name, bg_ekind_synopsis(nd->kind),
                     nd->name, nd->n, nd->n == 1 ? "" : "s");
   if (!field) {
     nd->init_ax = t->expr;
@@ -570,7 +407,7 @@ static int elab_init(bg_model *m, bg_scope *s, const bg_stmt *t) {
 /* Size the flat arrays and the top scope's symbol table once from the top-level statement
 ** counts (exact for a model without subsystems; instances grow them as before), so a large
 ** model is not copied by repeated doubling. */
-static int reserve(bg_model *m, bg_scope *top, const bg_stmt *st, int n) {
+static int reserve(elab *m, bg_scope *top, const bg_stmt *st, int n) {
   int ne = 0, nb = 0, np = 0, nsym = 0;
   for (int i = 0; i < n; i++) {
     switch (st[i].kind) {
@@ -581,42 +418,63 @@ static int reserve(bg_model *m, bg_scope *top, const bg_stmt *st, int n) {
       default: break;
     }
   }
-  if (bg_grow((void **)&m->nodes, &m->capnodes, ne, sizeof *m->nodes) ||
-      bg_grow((void **)&m->bonds, &m->capbonds, nb, sizeof *m->bonds) ||
-      bg_grow((void **)&m->params, &m->capparams, np, sizeof *m->params) ||
-      bg_grow((void **)&top->syms, &top->capsyms, nsym, sizeof *top->syms))
+  if (bg_mem_grow((void **)&m->g->nodes, &m->g->capnodes, ne, sizeof *m->g->nodes) ||
+      bg_mem_grow((void **)&m->g->bonds, &m->g->capbonds, nb, sizeof *m->g->bonds) ||
+      bg_mem_grow((void **)&m->g->params, &m->g->capparams, np, sizeof *m->g->params) ||
+      bg_mem_grow((void **)&top->syms, &top->capsyms, nsym, sizeof *top->syms))
     return oom(m);
-  int cap = 16;
-  while (cap < 2 * nsym + 2) cap *= 2;
-  if (cap > top->hcap && rehash(top, cap)) return oom(m);
+  if (bg_map_reserve(&top->index, nsym + 1)) return oom(m);
   return 0;
 }
 
-int bg_elaborate(bg_model *m) {
+int bg_graph_build(bg_graph *g, bg_stmt *st, int n, const bg_subsys_table *subs, bg_units_ref *units,
+                   bg_err *err) {
+  elab E = {g, subs, units, err}, *m = &E;
   int rc;
-  if (!m->top) return bg_error(m, BG_ESTATE, NULL, "no model loaded");
-  for (bg_source *s = m->sources; s; s = s->next)
-    if ((rc = do_imports(m, s))) return rc;
   bg_scope *top = scope_new(m, NULL, "", NULL);
   if (!top) return oom(m);
-  if ((rc = reserve(m, top, m->top->stmts, m->top->nstmts))) return rc;
-  if ((rc = elab_scope(m, top, m->top->stmts, m->top->nstmts, NULL, NULL))) return rc;
+  if ((rc = reserve(m, top, st, n))) return rc;
+  if ((rc = elab_scope(m, top, st, n, NULL, NULL))) return rc;
   /* every element must be connected on all its ports */
-  for (int i = 0; i < m->nnodes; i++) {
-    bg_node_t *nd = &m->nodes[i];
+  for (int i = 0; i < g->nnodes; i++) {
+    bg_node_t *nd = &g->nodes[i];
     if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) {
-      if (nd->njb == 0) return bg_error(m, BG_EMODEL, &nd->loc, "junction '%s' has no bonds", nd->name);
+      if (nd->njb == 0) return bg_err_set(err, BG_EMODEL, &nd->loc, "junction '%s' has no bonds", nd->name);
       continue;
     }
     for (int k = 0; k < nd->n; k++)
       if (bg_ports(nd)[k] < 0) {
-        if (nd->n == 1) return bg_error(m, BG_EMODEL, &nd->loc, "%s '%s' is not connected: it needs one bond", bg_ekind_synopsis(nd->kind), nd->name);
-        return bg_error(m, BG_EMODEL, &nd->loc, "port %d of %s '%s' is not connected", k + 1, bg_ekind_synopsis(nd->kind), nd->name);
+        if (nd->n == 1) return bg_err_set(err, BG_EMODEL, &nd->loc, "%s '%s' is not connected: it needs one bond", bg_ekind_synopsis(nd->kind), nd->name);
+        return bg_err_set(err, BG_EMODEL, &nd->loc, "port %d of %s '%s' is not connected", k + 1, bg_ekind_synopsis(nd->kind), nd->name);
       }
   }
-  /* the statements are done with; what the graph uses of them lives in their arenas */
-  for (bg_source *s = m->sources; s; s = s->next) bg_stmts_release(&s->stmts, &s->nstmts);
-  for (int i = 0; i < m->nsubs; i++) bg_stmts_release(&m->subs[i]->stmts, &m->subs[i]->nstmts);
-  m->elaborated = 1;
   return 0;
+}
+
+void bg_graph_free(bg_graph *g) {
+  for (bg_scope *s = g->scopes, *n; s; s = n) {
+    n = s->next_alloc;
+    bg_free(s->syms);
+    bg_map_free(&s->index);
+    bg_free(s->prefix);
+    bg_free(s);
+  }
+  for (int i = 0; i < g->nnodes; i++) {
+    bg_free(g->nodes[i].port_bond);
+    bg_free(g->nodes[i].jbonds);
+    if (g->nodes[i].kind == BG_E_CF || g->nodes[i].kind == BG_E_IF) bg_free(g->nodes[i].init_field);
+  }
+  bg_free(g->nodes);
+  bg_free(g->bonds);
+  bg_free(g->params);
+  for (int i = 0; i < g->ninputs; i++) bg_free(g->inputs[i].breaks);
+  bg_free(g->inputs);
+  bg_free(g->outputs);
+  for (int i = 0; i < g->nproblems; i++) bg_free(g->problems[i].text);
+  bg_free(g->problems);
+  bg_free(g->xname);
+  bg_arena_free(g->names);
+  bg_free(g->xnode);
+  bg_free(g->xport);
+  memset(g, 0, sizeof *g);
 }

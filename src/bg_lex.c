@@ -5,6 +5,7 @@
 */
 #include "bg_lex.h"
 
+#include <stddef.h>
 #include <stdlib.h>
 #include <string.h>
 

@@ -9,7 +9,7 @@
 #ifndef BG_LEX_H
 #define BG_LEX_H
 
-#include "bg_int.h"
+#include "bg_err.h"
 
 typedef enum {
   TK_EOF, TK_NEWLINE, TK_NAME, TK_NUMBER, TK_STRING, TK_ARROW, TK_OP, TK_ERROR

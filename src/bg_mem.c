@@ -58,6 +58,17 @@ char *bg_strndup(const char *s, size_t n) {
 
 char *bg_strdup(const char *s) { return bg_strndup(s, strlen(s)); }
 
+int bg_mem_grow(void **arr, int *cap, int need, size_t elem) {
+  if (need <= *cap) return 0;
+  int nc = *cap ? *cap * 2 : 8;
+  while (nc < need) nc *= 2;
+  void *p = bg_realloc(*arr, (size_t)nc * elem);
+  if (!p) return BG_ENOMEM;
+  *arr = p;
+  *cap = nc;
+  return 0;
+}
+
 /* ---- arena ---------------------------------------------------------------------------------- */
 
 #define ARENA_BLOCK ((size_t)64 * 1024)

@@ -5,7 +5,7 @@
 ** bg.h declares (bg_malloc ... bg_mem_fail_after), so a test can make the N-th allocation fail
 ** and check that every public entry point reports BG_ENOMEM cleanly (the out-of-memory loop
 ** that SQLite and Lua run).  Objects allocated and freed together in large numbers go to an
-** arena, declared here for the engine's own stages.
+** arena, declared here for the engine's own stages, with the one helper that grows an array.
 */
 #ifndef BG_MEM_H
 #define BG_MEM_H
@@ -26,5 +26,9 @@ void *bg_arena_alloc(bg_arena **a, size_t n);
 char *bg_arena_strndup(bg_arena **a, const char *s, size_t n);
 int bg_arena_reserve(bg_arena **a, size_t n);
 void bg_arena_free(bg_arena *a);
+
+/* Grow the array *arr of *cap elements of elem bytes so that it holds need (capacity doubled,
+** at least 8): 0, or BG_ENOMEM with *arr and *cap unchanged. */
+int bg_mem_grow(void **arr, int *cap, int need, size_t elem);
 
 #endif

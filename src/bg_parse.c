@@ -9,11 +9,14 @@
 ** Memory: each statement list (a source's top level, a subsystem's body) is one array behind a
 ** small header that owns an arena; every name, expression node and endpoint/argument/matrix
 ** array of that list's statements comes from the arena, so a list is two frees however large
-** (bg_stmts_free).  The top-level array is sized once from the line count.  Once the graph is
-** built the arrays themselves are released (bg_stmts_release); the arenas stay, since the graph
-** points into them.
+** (bg_parse_stmts_free).  The top-level array is sized once from the line count.  Once the graph
+** is built the arrays themselves are released (bg_parse_stmts_release); the arenas stay, since
+** the graph points into them.
 */
+#include "bg_parse.h"
+
 #include "bg_lex.h"
+#include "bg_mem.h"
 
 #include <errno.h>
 #include <stdarg.h>
@@ -23,9 +26,9 @@
 #include <string.h>
 
 typedef struct {
-  bg_model *m;
+  bg_err *err;
+  bg_subsys_table *subs;
   bg_lexer lx;
-  bg_source *src;
   int status;
   bg_arena **ar;   /* arena of the statement list being parsed */
   int nest;        /* depth of the expression rules' recursion */
@@ -37,24 +40,21 @@ typedef struct {
 
 #define TOK (P->lx.tok)
 
-static int perr(bg_parser *P, const bg_loc *loc, const char *fmt, ...)
-#if defined(__GNUC__)
-    __attribute__((format(printf, 3, 4)))
-#endif
-    ;
+static int perr(bg_parser *P, const bg_loc *loc, const char *fmt, ...) BG_PRINTF(3, 4);
 
+/* The first error of the parse is kept. */
 static int perr(bg_parser *P, const bg_loc *loc, const char *fmt, ...) {
   char buf[700];
   va_list ap;
   va_start(ap, fmt);
   vsnprintf(buf, sizeof buf, fmt, ap);
   va_end(ap);
-  if (P->status == 0) P->status = bg_error(P->m, BG_ESYNTAX, loc, "%s", buf);
+  if (P->status == 0) P->status = bg_err_set(P->err, BG_ESYNTAX, loc, "%s", buf);
   return P->status;
 }
 
 static int poom(bg_parser *P) {
-  if (P->status == 0) P->status = bg_error(P->m, BG_ENOMEM, NULL, "out of memory");
+  if (P->status == 0) P->status = bg_err_oom(P->err);
   return P->status;
 }
 
@@ -79,7 +79,7 @@ static int expect_op(bg_parser *P, int c, const char *what) {
 
 static char *tok_str(bg_parser *P) {
   char *s = bg_arena_strndup(P->ar, TOK.start, (size_t)TOK.len);
-  if (!s && P->status == 0) P->status = bg_error(P->m, BG_ENOMEM, NULL, "out of memory");
+  if (!s && P->status == 0) P->status = bg_err_oom(P->err);
   return s;
 }
 
@@ -116,7 +116,7 @@ static bg_ax *ax_new(bg_parser *P, bg_ax_kind k, bg_loc loc, int nargs) {
   for (int i = 0; i < nargs; i++) e->args[i] = NULL;
   return e;
 oom:
-  if (P->status == 0) P->status = bg_error(P->m, BG_ENOMEM, NULL, "out of memory");
+  if (P->status == 0) P->status = bg_err_oom(P->err);
   return NULL;
 }
 
@@ -309,7 +309,7 @@ static int vec_reserve(stmt_vec *sv, int need) {
   return 0;
 }
 
-/* Hand the arena to the array's header; afterwards bg_stmts_free(sv->v, sv->n) frees all. */
+/* Hand the arena to the array's header; afterwards bg_parse_stmts_free(sv->v) frees all. */
 static void vec_finish(stmt_vec *sv) {
   if (!sv->v && sv->arena && vec_reserve(sv, 1)) {
     bg_arena_free(sv->arena); /* nothing refers to it: no statement was stored */
@@ -335,7 +335,7 @@ static int arena_grow(bg_parser *P, void **arr, int *cap, int need, size_t elem)
 
 static bg_stmt *push_stmt(bg_parser *P, stmt_vec *sv) {
   if (vec_reserve(sv, sv->n + 1)) {
-    if (P->status == 0) P->status = bg_error(P->m, BG_ENOMEM, NULL, "out of memory");
+    if (P->status == 0) P->status = bg_err_oom(P->err);
     return NULL;
   }
   bg_stmt *s = &sv->v[sv->n++];
@@ -343,15 +343,14 @@ static bg_stmt *push_stmt(bg_parser *P, stmt_vec *sv) {
   return s;
 }
 
-void bg_stmts_free(bg_stmt *s, int n) {
-  (void)n; /* everything the statements point to is in the list's arena */
-  if (!s) return;
+void bg_parse_stmts_free(bg_stmt *s) {
+  if (!s) return;   /* everything the statements point to is in the list's arena */
   list_hdr *h = (list_hdr *)s - 1;
   bg_arena_free(h->arena);
   bg_free(h);
 }
 
-void bg_stmts_release(bg_stmt **s, int *n) {
+void bg_parse_stmts_release(bg_stmt **s, int *n) {
   if (!*s) return;
   list_hdr *h = (list_hdr *)*s - 1;
   list_hdr *nh = bg_malloc(sizeof *nh);
@@ -421,17 +420,21 @@ static int matrix(bg_parser *P, bg_stmt *s, const bg_loc *law_loc) {
 
 static const struct {
   const char *text;
-  int len;
-} kind_words[] = {
-#define X(id, text, ports, syn) {text, (int)sizeof text - 1},
+  int len, ports;
+  const char *syn;
+} kinds[] = {
+#define X(id, text, ports, syn) {text, (int)sizeof text - 1, ports, syn},
     BG_ELEM_KINDS(X)
 #undef X
 };
 
+const char *bg_ekind_text(bg_ekind k) { return kinds[k].text; }
+const char *bg_ekind_synopsis(bg_ekind k) { return kinds[k].syn; }
+int bg_ekind_ports(bg_ekind k) { return kinds[k].ports; }
+
 static int kind_of(const char *w, int len) {
   for (int k = 0; k < BG_E__COUNT; k++)
-    if (kind_words[k].len == len && kind_words[k].text[0] == w[0] && memcmp(kind_words[k].text, w, (size_t)len) == 0)
-      return k;
+    if (kinds[k].len == len && kinds[k].text[0] == w[0] && memcmp(kinds[k].text, w, (size_t)len) == 0) return k;
   return -1;
 }
 
@@ -594,39 +597,38 @@ static int stmt_use(bg_parser *P, bg_stmt *s) {
 
 static int statement(bg_parser *P, stmt_vec *sv, int in_sub);
 
-bg_subsys *bg_subsys_find(bg_model *m, const char *name) {
-  if (!m->subicap) return NULL;
-  unsigned mask = (unsigned)m->subicap - 1;
-  for (unsigned k = bg_name_hash(name, strlen(name)) & mask; m->subidx[k]; k = (k + 1) & mask)
-    if (strcmp(m->subs[m->subidx[k] - 1]->name, name) == 0) return m->subs[m->subidx[k] - 1];
-  return NULL;
+static int subsys_eq(const void *ctx, int val) {
+  const struct { const bg_subsys_table *t; const char *name; } *k = ctx;
+  return strcmp(k->t->v[val]->name, k->name) == 0;
 }
 
-/* Index subs[i] (the table has room). */
-static void sub_index(bg_model *m, int i) {
-  unsigned mask = (unsigned)m->subicap - 1, k = bg_name_hash(m->subs[i]->name, strlen(m->subs[i]->name)) & mask;
-  while (m->subidx[k]) k = (k + 1) & mask;
-  m->subidx[k] = i + 1;
+bg_subsys *bg_parse_find_subsys(const bg_subsys_table *t, const char *name) {
+  struct { const bg_subsys_table *t; const char *name; } k = {t, name};
+  int i = bg_map_find(&t->idx, bg_hash_str(name, strlen(name)), subsys_eq, &k);
+  return i < 0 ? NULL : t->v[i];
+}
+
+void bg_parse_free_subsys(bg_subsys_table *t) {
+  for (int i = 0; i < t->n; i++) {
+    bg_parse_stmts_free(t->v[i]->stmts);
+    bg_free(t->v[i]->name);
+    bg_free(t->v[i]);
+  }
+  bg_free(t->v);
+  bg_map_free(&t->idx);
+  memset(t, 0, sizeof *t);
 }
 
 static int add_subsys(bg_parser *P, bg_subsys *sub) {
-  bg_model *m = P->m;
-  bg_subsys *old = bg_subsys_find(m, sub->name);
+  bg_subsys_table *t = P->subs;
+  bg_subsys *old = bg_parse_find_subsys(t, sub->name);
   if (old)
     return perr(P, &sub->loc, "subsystem '%s' is defined twice (first at %s:%d:%d)", sub->name,
                 old->loc.file, old->loc.line, old->loc.col);
-  if (bg_grow((void **)&m->subs, &m->capsubs, m->nsubs + 1, sizeof *m->subs)) return poom(P);
-  if (2 * (m->nsubs + 1) > m->subicap) {
-    int cap = m->subicap ? 2 * m->subicap : 16;
-    int *t = bg_calloc((size_t)cap, sizeof *t);
-    if (!t) return poom(P);
-    bg_free(m->subidx);
-    m->subidx = t;
-    m->subicap = cap;
-    for (int i = 0; i < m->nsubs; i++) sub_index(m, i);
-  }
-  m->subs[m->nsubs++] = sub;
-  sub_index(m, m->nsubs - 1);
+  if (bg_mem_grow((void **)&t->v, &t->cap, t->n + 1, sizeof *t->v) ||
+      bg_map_add(&t->idx, bg_hash_str(sub->name, strlen(sub->name)), t->n))
+    return poom(P);
+  t->v[t->n++] = sub;
   return 0;
 }
 
@@ -673,7 +675,7 @@ static int stmt_subsystem(bg_parser *P) {
   sub->stmts = sv.v;
   sub->nstmts = sv.n;
   if (P->status == 0 && add_subsys(P, sub) == 0) return 0;
-  bg_stmts_free(sub->stmts, sub->nstmts);
+  bg_parse_stmts_free(sub->stmts);
   bg_free(sub->name);
   bg_free(sub);
   return P->status;
@@ -754,16 +756,19 @@ static int statement(bg_parser *P, stmt_vec *sv, int in_sub) {
 }
 
 /* file := {statement | NEWLINE} EOF */
-int bg_parse_source(bg_model *m, bg_source *src) {
+int bg_parse(const char *name, const char *text, bg_subsys_table *subs, bg_stmt **stmts, int *nstmts,
+             bg_err *err) {
   bg_parser P0, *P = &P0;
   memset(P, 0, sizeof *P);
-  P->m = m;
-  P->src = src;
-  bg_lex_init(&P->lx, src->name, src->text);
+  P->err = err;
+  P->subs = subs;
+  *stmts = NULL;
+  *nstmts = 0;
+  bg_lex_init(&P->lx, name, text);
   /* a statement takes at least one line: reserve once instead of doubling a large array */
   stmt_vec sv = {0};
   int lines = 1;
-  for (const char *c = src->text; (c = strchr(c, '\n')) != NULL; c++) lines++;
+  for (const char *c = text; (c = strchr(c, '\n')) != NULL; c++) lines++;
   if (vec_reserve(&sv, lines)) return poom(P);
   P->ar = &sv.arena;
   while (P->status == 0) {
@@ -772,8 +777,7 @@ int bg_parse_source(bg_model *m, bg_source *src) {
     statement(P, &sv, 0);
   }
   vec_finish(&sv);
-  src->stmts = sv.v;
-  src->nstmts = sv.n;
-  src->parsed = 1;
+  *stmts = sv.v;
+  *nstmts = sv.n;
   return P->status;
 }

@@ -1,7 +1,8 @@
 /*
-** bg_solve.h -- the solver stage: numerical integration, equilibrium and eigenvalues.
+** bg_solve.h -- the solver stage: numerical integration (CVODE) and Newton's method (KINSOL); the
+** equilibria of singular systems, eigenvalues and dense solves are bg_equil.h.
 **
-** The only module that includes SUNDIALS and LAPACK headers.  It knows nothing of bond graphs:
+** The only module that includes SUNDIALS headers.  It knows nothing of bond graphs:
 ** it sees a first-order system x' = f(t, x) through callbacks that follow CVODE's contract
 ** (0 ok, > 0 recoverable: the solver retries with a smaller step, < 0 fatal), with an exact
 ** dense Jacobian (column-major, J[i + j*n] = d f_i / d x_j) when one is given.
@@ -12,6 +13,8 @@
 #define BG_SOLVE_H
 
 #include <stddef.h>
+
+#include "bg_err.h"
 
 typedef struct {
   int n;                                                 /* number of states */
@@ -58,35 +61,21 @@ int bg_integrator_run(bg_integrator *it, double t0, double *x, double t_end, dou
                       bg_output_fn out, void *out_ud, bg_solver_stats *stats, char *err,
                       size_t errlen);
 
-/* Solve f(t, x) = 0 for x (x: initial guess in, solution out) with KINSOL (Newton with line
-** search, dense, jac if given); when the Jacobian is singular (free rigid-body motions, which
-** equilibria of bond graphs often have) fall back to minimum-norm Newton steps (LAPACK dgelsd).
-** Converged when max |f_i| <= ftol (default 1e-9 when <= 0). */
-int bg_ode_equilibrium(const bg_ode *ode, double t, double *x, double ftol, char *err, size_t errlen);
+/* Newton's method with line search (KINSOL, dense, ode->jac if given) from x: x receives
+** KINSOL's last iterate when it is finite.  0 when KINSOL reports convergence to ftol, BG_ESOLVER
+** when it fails, BG_ENOMEM when its objects cannot be made.  The caller checks the answer. */
+int bg_ode_kinsol(const bg_ode *ode, double t, double *x, double ftol);
 
-/* The same, keeping the linear invariants of the system: where the Jacobian at the initial
-** guess is singular, its left null vectors c (c^T f = 0 for all x: dependent storage, conserved
-** momenta) fix c^T x at its initial value, so the equilibrium is the one the dynamics reach from
-** x.  scale[n] (may be NULL) are positive state weights (sqrt of the energy Hessian's diagonal)
-** that make the rank decision scale-free.  Needs ode->jac.
-** cache (may be NULL; from bg_eq_cache_new) keeps the null space and the pseudo-inverse of the
-** step matrix between calls: when the Jacobian is unchanged (a linear model solved for many
-** inputs, as on a K&C rig) a Newton step is one matrix-vector product. */
-typedef struct bg_eq_cache bg_eq_cache;
-bg_eq_cache *bg_eq_cache_new(int n);        /* NULL when out of memory */
-void bg_eq_cache_free(bg_eq_cache **c);     /* accepts NULL; clears *c */
-int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const double *scale, double ftol,
-                              bg_eq_cache *cache, char *err, size_t errlen);
+/* ---- for the solvers' messages ---------------------------------------------------------- */
 
-/* Eigenvalues of the real n x n column-major matrix A (LAPACK dgeev); A is not modified.
-** re[n], im[n] receive the eigenvalues sorted by increasing |lambda|, conjugate pairs adjacent
-** with the positive imaginary part first.  If vr is not NULL it receives the right eigenvectors
-** (n x n column-major, LAPACK's packing for complex pairs) in the same order. */
-int bg_eigen(int n, const double *A, double *re, double *im, double *vr, char *err, size_t errlen);
-
-/* Solve the dense linear system A x = b (A n x n column-major, not modified; b overwritten by
-** x).  Singular or rank-deficient A: minimum-norm least-squares solution; *rank receives the
-** numerical rank (rcond 1e-12) when rank is not NULL.  Returns 0, or negative on failure. */
-int bg_linsolve(int n, const double *A, double *b, int *rank, char *err, size_t errlen);
+/* 0, or BG_EARG with the reason in err: no system, no right-hand side, no states. */
+int bg_ode_check(const bg_ode *ode, char *err, size_t errlen);
+/* The first entry of v[0..n) that is not finite, -1 if none. */
+int bg_ode_nonfinite(const double *v, int n);
+/* Indices of the (up to) k largest values of score[0..n), largest first; NaN ranks highest, zero
+** scores are not listed.  Returns how many were found. */
+int bg_ode_top(const double *score, int n, int k, int *idx);
+/* State i's name (or "x[i]") onto the message. */
+void bg_ode_state_name(bg_msg *m, const bg_ode *ode, int i);
 
 #endif

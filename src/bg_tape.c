@@ -1,6 +1,6 @@
 /*
-** bg_tape.c -- the DAG's back ends: the tape (compiled once, evaluated many times without
-** allocation) and straight-line C (see bg_expr.h).
+** bg_tape.c -- the tape: the DAG compiled once into instructions, evaluated many times without
+** allocation (see bg_tape.h).
 **
 ** A tape is a list of batches over one register file: parameters, states, inputs, time,
 ** constants, the roots, then work registers.  A batch is one opcode applied to n independent
@@ -21,10 +21,11 @@
 **
 ** The opcodes are one table (TAPE_OPS): name, the DAG op it implements (-1 for fused forms),
 ** a synopsis in which A, B, C, E are the operands and D the destination, and the C expression
-** the evaluator runs.  The dispatch switch, the op names and bg_tape_explain's listing all come
-** from that table.
+** the evaluator runs.  The dispatch switch, the op names and the listing (bg_tape_code, read
+** by the printers) all come from that table.
 */
-#include "bg_expr.h"
+#include "bg_tape.h"
+
 #include "bg_mem.h"
 
 #include <math.h>
@@ -147,37 +148,7 @@ size_t bg_tape_work_size(const bg_tape *t) { return t ? (size_t)t->nreg : 0; }
 
 /* ---- compiling ------------------------------------------------------------------------- */
 
-enum { F_REACH = 1, F_ROOT = 2, F_FUSED = 4 };
-
-/* Mark the nodes reachable from roots and count operand uses.  Returns max id + 1, or -1. */
-static int mark_reachable(const bg_dag *d, const bg_ex *roots, int nroots, unsigned char **flagsp,
-                          int **usesp) {
-  int n = 0;
-  for (int k = 0; k < nroots; k++) {
-    if (!bg_dag_node(d, roots[k])) return -1;
-    if (roots[k] + 1 > n) n = roots[k] + 1;
-  }
-  unsigned char *fl = bg_calloc((size_t)(n ? n : 1), 1);
-  int *uses = bg_calloc((size_t)(n ? n : 1), sizeof *uses);
-  if (!fl || !uses) {
-    bg_free(fl);
-    bg_free(uses);
-    return -1;
-  }
-  for (int k = 0; k < nroots; k++) fl[roots[k]] |= F_REACH | F_ROOT;
-  for (int id = n - 1; id >= 0; id--) {
-    if (!(fl[id] & F_REACH)) continue;
-    const bg_node *nd = bg_dag_node(d, id);
-    bg_ex ops[3] = {nd->a, nd->b, nd->c};
-    for (int i = 0; i < bg_op_arity(nd->op); i++) {
-      fl[ops[i]] |= F_REACH;
-      uses[ops[i]]++;
-    }
-  }
-  *flagsp = fl;
-  *usesp = uses;
-  return n;
-}
+enum { F_REACH = BG_REACH, F_ROOT = BG_ROOT, F_FUSED = 4 };   /* per DAG node, after bg_dag_reach */
 
 /* An entry while compiling. */
 typedef struct {
@@ -487,7 +458,7 @@ bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots) {
   memset(&c, 0, sizeof c);
   if (!t) return NULL;
   t->nroots = nroots;
-  c.n = mark_reachable(d, roots, nroots, &c.fl, &c.uses);
+  c.n = bg_dag_reach(d, roots, nroots, &c.fl, &c.uses);
   for (int op = 0; op < BG_OP__COUNT; op++) c.dag2tape[op] = -1;
   for (int op = 0; op < T__COUNT; op++)
     if (tape_dag_op[op] >= 0) c.dag2tape[tape_dag_op[op]] = op;
@@ -570,237 +541,43 @@ int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p
   return 0;
 }
 
-/* ---- explaining ------------------------------------------------------------------------ */
+/* ---- the code, for listings ------------------------------------------------------------ */
 
-/* The listing numbers registers as: work registers r0.., then the roots' registers (out[k] is
-** r(nwork + k)), then each leaf the tape reads as a further register bound by a LOAD line. */
-typedef struct {
-  const bg_tape *t;
-  bg_leaf_namer namer;
-  void *ud;
-  int32_t *leafreg;      /* per register below r_o: listing number + 1, 0 unbound */
-  int nleaf;
-} explain_ctx;
-
-static void leaf_text(bg_op op, int index, bg_leaf_namer namer, void *ud, char *buf, size_t n) {
-  const char *nm = namer ? namer(ud, op, index) : NULL;
-  if (nm)
-    snprintf(buf, n, "%s", nm);
-  else if (op == BG_OP_TIME)
-    snprintf(buf, n, "t");
-  else
-    snprintf(buf, n, "%s[%d]", op == BG_OP_STATE ? "x" : op == BG_OP_PARAM ? "p" : "u", index);
+void bg_tape_layout(const bg_tape *t, bg_tape_regs *r) {
+  memset(r, 0, sizeof *r);
+  if (!t) return;
+  r->r_x = t->r_x;
+  r->r_u = t->r_u;
+  r->r_t = t->r_t;
+  r->r_k = t->r_k;
+  r->r_o = t->r_o;
+  r->r_w = t->r_w;
+  r->nreg = t->nreg;
+  r->nbatch = t->nbatch;
+  r->nconst = t->nconst;
+  r->kval = t->kval;
+  r->nfix = t->nfix;
+  r->fixroot = t->fixroot;
+  r->fixreg = t->fixreg;
 }
 
-/* The leaf a register below r_k holds. */
-static bg_op reg_leaf(const bg_tape *t, int r, int *index) {
-  if (r < t->r_x) return *index = r, BG_OP_PARAM;
-  if (r < t->r_u) return *index = r - t->r_x, BG_OP_STATE;
-  if (r < t->r_t) return *index = r - t->r_u, BG_OP_INPUT;
-  return *index = 0, BG_OP_TIME;
-}
-
-static void operand_text(const explain_ctx *c, int r, char *buf, size_t n) {
-  const bg_tape *t = c->t;
-  int nwork = t->nreg - t->r_w, index;
-  if (r >= t->r_w)
-    snprintf(buf, n, "r%d", r - t->r_w);
-  else if (r >= t->r_o)
-    snprintf(buf, n, "r%d", nwork + r - t->r_o);
-  else if (r >= t->r_k)
-    snprintf(buf, n, "%.17g", t->kval[r - t->r_k]);
-  else {
-    bg_op op = reg_leaf(t, r, &index);
-    leaf_text(op, index, c->namer, c->ud, buf, n);
+int bg_tape_code(const bg_tape *t, int k, bg_tape_instr *in) {
+  if (!t || k < 0 || k >= t->ninstr) return -1;
+  int b = 0, first = 0;
+  if (in->batch > 0 && in->batch < t->nbatch && in->first <= k) {   /* a walk in order: go on from the last */
+    b = in->batch;
+    first = in->first;
   }
-}
-
-/* Print the LOAD line binding a leaf the first time it is read. */
-static void bind_leaf(explain_ctx *c, FILE *out, int r) {
-  const bg_tape *t = c->t;
-  if (r >= t->r_k || (c->leafreg && c->leafreg[r])) return;
-  int index, num = t->nreg - t->r_w + t->nroots + c->nleaf++;
-  if (c->leafreg) c->leafreg[r] = num + 1;
-  char buf[128];
-  bg_op op = reg_leaf(t, r, &index);
-  leaf_text(op, index, c->namer, c->ud, buf, sizeof buf);
-  if (op == BG_OP_TIME)
-    fprintf(out, "%-8s r%-5d = t\n", "LOAD", num);
-  else
-    fprintf(out, "%-8s r%-5d = %s[%d]  ; %s\n", "LOAD", num,
-            op == BG_OP_STATE ? "x" : op == BG_OP_PARAM ? "p" : "u", index, buf);
-}
-
-void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud) {
-  if (!t || !out) return;
-  int nwork = t->nreg - t->r_w;
-  fprintf(out, "; tape: %d instructions in %d batches, %d work slots, %d constants, %d roots\n",
-          t->ninstr, t->nbatch, nwork, t->nconst, t->nroots);
-  fprintf(out, "; registers: %d work, then out[0..%d) from r%d, then the leaves (read in place)\n",
-          nwork, t->nroots, nwork);
-  explain_ctx c = {t, namer, ud, bg_calloc((size_t)t->r_k + 1, sizeof(int32_t)), 0};
-  char buf[128];
-  const entry *e = t->ent;
-  for (int b = 0; b < t->nbatch; b++) {
-    const batch *bt = &t->bat[b];
-    for (int i = 0; i < bt->n; i++, e++) {
-      uint32_t ix[5] = {e->d, e->a, e->b, e->c, e->e};
-      for (int j = 1; j < 5; j++)
-        if (strchr(tape_syn[bt->op], "DABCE"[j])) bind_leaf(&c, out, (int)ix[j]);
-      fprintf(out, "%-8s ", tape_name[bt->op]);
-      for (const char *s = tape_syn[bt->op]; *s; s++) {
-        const char *at = strchr("DABCE", *s);
-        if (at) {
-          int j = (int)(at - "DABCE");
-          operand_text(&c, (int)ix[j], buf, sizeof buf);
-          fprintf(out, j == 0 ? "%-6s" : "%s", buf);
-        } else {
-          fputc(*s, out);
-        }
-      }
-      fputc('\n', out);
-    }
-  }
-  for (int i = 0; i < t->nfix; i++) bind_leaf(&c, out, t->fixreg[i]);
-  for (int k = 0; k < t->nroots; k++) {
-    int r = t->r_o + k;
-    for (int i = 0; i < t->nfix; i++)
-      if (t->fixroot[i] == k) r = t->fixreg[i];
-    operand_text(&c, r, buf, sizeof buf);
-    fprintf(out, "%-8s out[%d] = %s\n", "OUT", k, buf);
-  }
-  bg_free(c.leafreg);
-}
-
-/* ---- straight-line C ------------------------------------------------------------------- */
-
-#define INLINE_DEPTH 12   /* deeper single-use chains get a local, to keep expressions short */
-
-typedef struct {
-  const int32_t *local;    /* per node: local number, -1 inline */
-  const bg_dag *d;
-  char buf[32];
-} emit_ctx;
-
-static const char *emit_cut(void *ud, bg_ex e) {
-  emit_ctx *c = ud;
-  const bg_node *n = bg_dag_node(c->d, e);
-  if (n->op == BG_OP_TIME) return "t";
-  int k = load_kind(n->op);
-  if (k >= 0) {
-    snprintf(c->buf, sizeof c->buf, "%s_%d", k == 0 ? "x" : k == 1 ? "p" : "u", n->index);
-    return c->buf;
-  }
-  if (c->local[e] < 0) return NULL;
-  snprintf(c->buf, sizeof c->buf, "v%d", (int)c->local[e]);
-  return c->buf;
-}
-
-/* A comment's text must not close the comment. */
-static void put_comment_text(FILE *out, const char *s) {
-  for (; *s; s++) {
-    fputc(*s, out);
-    if (*s == '*' && s[1] == '/') fputc(' ', out);
-  }
-}
-
-int bg_emit_c_function(const bg_dag *d, const bg_ex *roots, int nroots, const char *func,
-                       FILE *out, bg_leaf_namer namer, void *ud) {
-  if (!d || !out || !func || nroots < 0 || (nroots > 0 && !roots) || bg_dag_failed(d)) return -1;
-  unsigned char *fl = NULL;
-  int *uses = NULL;
-  int n = mark_reachable(d, roots, nroots, &fl, &uses);
-  if (n < 0) return -1;
-  int32_t *local = bg_malloc((size_t)(n ? n : 1) * sizeof *local);
-  unsigned char *height = bg_malloc((size_t)(n ? n : 1));
-  if (!local || !height) {
-    bg_free(fl);
-    bg_free(uses);
-    bg_free(local);
-    bg_free(height);
-    return -1;
-  }
-  /* locals: roots, shared nodes, operands of SIGN (printed three times), deep chains */
-  int nlocal = 0, rc = 0;
-  for (int id = 0; id < n; id++) {
-    local[id] = -1;
-    height[id] = 0;
-    if (!(fl[id] & F_REACH)) continue;
-    const bg_node *nd = bg_dag_node(d, id);
-    if (nd->op == BG_OP_UNKNOWN) rc = -1;
-    if (bg_op_arity(nd->op) == 0) continue;
-    if (nd->op == BG_OP_SIGN && bg_op_arity(bg_dag_node(d, nd->a)->op) > 0 && local[nd->a] < 0)
-      local[nd->a] = -2; /* forced; numbered below */
-    bg_ex ops[3] = {nd->a, nd->b, nd->c};
-    int h = 0;
-    for (int i = 0; i < bg_op_arity(nd->op); i++)
-      if (local[ops[i]] == -1 && height[ops[i]] > h) h = height[ops[i]];
-    height[id] = (unsigned char)(h + 1);
-    if ((fl[id] & F_ROOT) || uses[id] > 1 || h + 1 >= INLINE_DEPTH) local[id] = -2;
-  }
-  /* SIGN forces its operand after the operand's own decision: renumber in id order */
-  for (int id = 0; id < n; id++)
-    if (local[id] == -2) local[id] = nlocal++;
-  if (rc != 0) goto done;
-
-  int minmax = 0;
-  for (int id = 0; id < n; id++)
-    if ((fl[id] & F_REACH) && (bg_dag_node(d, id)->op == BG_OP_MIN || bg_dag_node(d, id)->op == BG_OP_MAX))
-      minmax = 1;
-  if (minmax) /* the engine's MIN and MAX (bg_fmin, bg_fmax in bg_expr.c), once per file */
-    fputs("#ifndef BG_FMIN_DEFINED\n#define BG_FMIN_DEFINED\n"
-          "static inline double bg_fmin(double a, double b) {\n"
-          "  return isnan(a) ? b : isnan(b) ? a : a < b ? a : b < a ? b : signbit(a) ? a : b;\n}\n"
-          "static inline double bg_fmax(double a, double b) {\n"
-          "  return isnan(a) ? b : isnan(b) ? a : a > b ? a : b > a ? b : signbit(a) ? b : a;\n}\n"
-          "#endif\n",
-          out);
-  fprintf(out, "int %s(double t, const double *x, const double *p, const double *u, double *out)\n{\n",
-          func);
-  fprintf(out, "  (void)t; (void)x; (void)p; (void)u;\n");
-  char name[128];
-  for (int id = 0; id < n; id++) {
-    if (!(fl[id] & F_REACH)) continue;
-    const bg_node *nd = bg_dag_node(d, id);
-    int k = load_kind(nd->op);
-    if (k < 0) continue;
-    const char *arr = k == 0 ? "x" : k == 1 ? "p" : "u";
-    fprintf(out, "  const double %s_%d = %s[%d];", arr, nd->index, arr, nd->index);
-    const char *nm = namer ? namer(ud, nd->op, nd->index) : NULL;
-    if (nm) {
-      snprintf(name, sizeof name, "%s", nm);
-      fputs("  /* ", out);
-      put_comment_text(out, name);
-      fputs(" */", out);
-    }
-    fputc('\n', out);
-  }
-  emit_ctx ctx;
-  memset(&ctx, 0, sizeof ctx);
-  ctx.local = local;
-  ctx.d = d;
-  for (int id = 0; id < n && rc == 0; id++) {
-    if (local[id] < 0) continue;
-    fprintf(out, "  const double v%d = ", (int)local[id]);
-    if (bg_dag_print_cut(d, id, out, BG_STYLE_C, NULL, NULL, emit_cut, &ctx) < 0) rc = -1;
-    fputs(";\n", out);
-  }
-  for (int k = 0; k < nroots && rc == 0; k++) {
-    fprintf(out, "  out[%d] = ", k);
-    const bg_node *nd = bg_dag_node(d, roots[k]);
-    if (bg_op_arity(nd->op) == 0) {
-      if (bg_dag_print_cut(d, roots[k], out, BG_STYLE_C, NULL, NULL, emit_cut, &ctx) < 0) rc = -1;
-    } else {
-      fprintf(out, "v%d", (int)local[roots[k]]);
-    }
-    fputs(";\n", out);
-  }
-  if (rc == 0) fputs("  return 0;\n}\n", out);
-  if (ferror(out)) rc = -1;
-done:
-  bg_free(fl);
-  bg_free(uses);
-  bg_free(local);
-  bg_free(height);
-  return rc;
+  while (first + t->bat[b].n <= k) first += t->bat[b++].n;   /* entries are in batch order */
+  in->batch = b;
+  in->first = first;
+  const entry *e = &t->ent[k];
+  in->name = tape_name[t->bat[b].op];
+  in->syn = tape_syn[t->bat[b].op];
+  in->reg[0] = (int)e->d;
+  in->reg[1] = (int)e->a;
+  in->reg[2] = (int)e->b;
+  in->reg[3] = (int)e->c;
+  in->reg[4] = (int)e->e;
+  return 0;
 }

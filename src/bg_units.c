@@ -6,8 +6,8 @@
 ** A bg_units context holds one unit system, read from udunits' own XML database when the context
 ** is made (some milliseconds), with udunits' messages silenced and two aliases it lacks added:
 ** "deg" (arc degree) and "kph" (km/h; udunits would otherwise read it as kilo-phot-hour).  A
-** model makes its own context the first time it converts a unit, unless a program shares one
-** with bg_model_set_units (the ctba application makes one per run).  Radians are dimensionless in udunits, so
+** model makes its own context the first time it converts a unit (a bg_units_ref), unless a
+** program shares one with bg_model_set_units (the ctba application makes one per run).  Radians are dimensionless in udunits, so
 ** "N m/deg" and "N m" both convert to "N m/rad".
 **
 ** A conversion is a cv_converter between the parsed unit and a target: si_unit when the caller
@@ -17,7 +17,9 @@
 ** target), since parsing and converter creation cost far more than the conversion itself.  A
 ** context is used by one thread at a time.
 */
-#include "bg_int.h"
+#include "bg_units.h"
+
+#include "bg_err.h"
 #include "bg_mem.h"
 
 #include <ctype.h>
@@ -66,14 +68,6 @@ static const struct { const char *definition, *quantity; } units_quantities[] = 
   {"m3.kg.s-2", "bending stiffness"},
 };
 
-static void units_err(char *err, size_t errlen, const char *fmt, ...) {
-  va_list ap;
-  if (!err || errlen == 0) return;
-  va_start(ap, fmt);
-  vsnprintf(err, errlen, fmt, ap);
-  va_end(ap);
-}
-
 /* Map an alias symbol to the unit that `definition` parses to. */
 static void units_alias(ut_system *sys, const char *symbol, const char *definition) {
   ut_unit *u = ut_parse(sys, definition, UT_ASCII);
@@ -88,14 +82,14 @@ int bg_units_new(bg_units **out, char *err, size_t errlen) {
   *out = NULL;
   u = bg_calloc(1, sizeof *u);
   if (!u) {
-    units_err(err, errlen, "out of memory");
+    bg_strf(err, errlen, "out of memory");
     return BG_ENOMEM;
   }
   ut_set_error_message_handler(ut_ignore);
   u->sys = ut_read_xml(NULL);
   if (!u->sys) {
     bg_free(u);
-    units_err(err, errlen, "the udunits2 unit database could not be read (set UDUNITS2_XML_PATH)");
+    bg_strf(err, errlen, "the udunits2 unit database could not be read (set UDUNITS2_XML_PATH)");
     return BG_EUNIT;
   }
   units_alias(u->sys, "deg", "degree");
@@ -119,23 +113,25 @@ void bg_units_free(bg_units **up) {
   *up = NULL;
 }
 
-/* The model's context: the one it was given, or its own, made on first use. */
-int bg_model_units_get(bg_model *m, bg_units **u, char *err, size_t errlen) {
+int bg_units_ref_get(bg_units_ref *r, bg_units **u, char *err, size_t errlen) {
   int rc;
-  if (!m->units) {
-    if ((rc = bg_units_new(&m->units, err, errlen))) return rc;
-    m->own_units = 1;
+  if (!r->u) {
+    if ((rc = bg_units_new(&r->u, err, errlen))) return rc;
+    r->own = 1;
   }
-  *u = m->units;
+  *u = r->u;
   return 0;
 }
 
-int bg_model_set_units(bg_model *m, bg_units *u) {
-  if (!m || !u) return BG_EARG;
-  if (m->own_units) bg_units_free(&m->units);
-  m->units = u;
-  m->own_units = 0;
-  return BG_OK;
+void bg_units_ref_set(bg_units_ref *r, bg_units *u) {
+  bg_units_ref_free(r);
+  r->u = u;
+}
+
+void bg_units_ref_free(bg_units_ref *r) {
+  if (r->own) bg_units_free(&r->u);
+  r->u = NULL;
+  r->own = 0;
 }
 
 /* Copy s without leading and trailing blanks into buf; "" stays "". */
@@ -157,7 +153,7 @@ static ut_unit *units_parse(ut_system *sys, const char *text, char *err, size_t 
   u = ut_parse(sys, text, UT_UTF8);
   if (!u) {
     ut_status st = ut_get_status();
-    units_err(err, errlen, "cannot parse unit '%s'%s", text,
+    bg_strf(err, errlen, "cannot parse unit '%s'%s", text,
               st == UT_UNKNOWN ? ": unknown unit name"
               : st == UT_SYNTAX ? ": syntax error" : "");
   }
@@ -261,7 +257,7 @@ static cv_converter *units_converter(bg_units *U, int to_si, const char *unit_in
   *owned = 0;
   if (!unit_in) unit_in = "";
   if (units_trim(unit_in, unit, sizeof unit) || units_trim(si_unit ? si_unit : "", target, sizeof target)) {
-    units_err(err, errlen, "unit string too long");
+    bg_strf(err, errlen, "unit string too long");
     return NULL;
   }
   if (si_unit && target[0] == '\0') strcpy(target, "1");  /* "" would mean the SI base form */
@@ -273,17 +269,17 @@ static cv_converter *units_converter(bg_units *U, int to_si, const char *unit_in
   if (si_unit) {
     t = units_parse(sys, target, NULL, 0);
     if (!t) {
-      units_err(err, errlen, "cannot parse the expected unit '%s'", target);
+      bg_strf(err, errlen, "cannot parse the expected unit '%s'", target);
       ut_free(u);
       return NULL;
     }
     if (!ut_are_convertible(u, t)) {
       const char *q = units_quantity(t);
       if (q)
-        units_err(err, errlen, "unit '%s' is not a%s %s: expected a unit convertible to %s",
+        bg_strf(err, errlen, "unit '%s' is not a%s %s: expected a unit convertible to %s",
                   unit, strchr("aeiou", q[0]) ? "n" : "", q, target);
       else
-        units_err(err, errlen, "unit '%s' has the wrong dimension: expected a unit convertible to %s",
+        bg_strf(err, errlen, "unit '%s' has the wrong dimension: expected a unit convertible to %s",
                   unit, target);
       ut_free(u);
       ut_free(t);
@@ -292,7 +288,7 @@ static cv_converter *units_converter(bg_units *U, int to_si, const char *unit_in
   } else {
     t = units_si_base(u);
     if (!t) {
-      units_err(err, errlen, "unit '%s' has no SI equivalent (timestamp or logarithmic unit)", unit);
+      bg_strf(err, errlen, "unit '%s' has no SI equivalent (timestamp or logarithmic unit)", unit);
       ut_free(u);
       return NULL;
     }
@@ -301,7 +297,7 @@ static cv_converter *units_converter(bg_units *U, int to_si, const char *unit_in
   ut_free(u);
   ut_free(t);
   if (!cv) {
-    units_err(err, errlen, "cannot convert unit '%s'", unit);
+    bg_strf(err, errlen, "cannot convert unit '%s'", unit);
     return NULL;
   }
   return units_cache_put(U, to_si, unit, target, cv, owned);
@@ -312,11 +308,11 @@ int bg_units_to_si(bg_units *u, double value, const char *unit, const char *si_u
   int owned;
   cv_converter *cv;
   if (!u) {
-    units_err(err, errlen, "no unit system");
+    bg_strf(err, errlen, "no unit system");
     return BG_EARG;
   }
   if (!si) {
-    units_err(err, errlen, "no place for the result");
+    bg_strf(err, errlen, "no place for the result");
     return BG_EARG;
   }
   cv = units_converter(u, 1, unit, si_unit, &owned, err, errlen);
@@ -330,11 +326,11 @@ int bg_units_from_si(bg_units *u, double si, const char *unit, double *value, ch
   int owned;
   cv_converter *cv;
   if (!u) {
-    units_err(err, errlen, "no unit system");
+    bg_strf(err, errlen, "no unit system");
     return BG_EARG;
   }
   if (!value) {
-    units_err(err, errlen, "no place for the result");
+    bg_strf(err, errlen, "no place for the result");
     return BG_EARG;
   }
   cv = units_converter(u, 0, unit, NULL, &owned, err, errlen);

@@ -21,7 +21,10 @@
 #include <string.h>
 #include <unistd.h>
 
-#include "bg_expr.h"
+#include "bg_dag.h"
+#include "bg_emit.h"
+#include "bg_tape.h"
+#include "bg_time.h"
 #include "bg_mem.h"
 
 /* ---- helpers ----------------------------------------------------------------------------- */
@@ -54,7 +57,7 @@ static const char *sprint(const bg_dag *d, bg_ex e, bg_print_style st, bg_leaf_n
   static char buf[4096];
   FILE *f = tmpfile();
   assert_non_null(f);
-  int n = bg_dag_print(d, e, f, st, namer, ud);
+  int n = bg_emit_expr(d, e, f, st, namer, ud);
   rewind(f);
   size_t got = fread(buf, 1, sizeof buf - 1, f);
   buf[got] = 0;
@@ -370,7 +373,7 @@ static void test_deep_chain(void **state) {
   bg_tape_free(t);
   FILE *null = fopen("/dev/null", "w");
   assert_non_null(null);
-  assert_true(bg_dag_print(d, e, null, BG_STYLE_PLAIN, NULL, NULL) > depth);
+  assert_true(bg_emit_expr(d, e, null, BG_STYLE_PLAIN, NULL, NULL) > depth);
   assert_int_equal(bg_emit_c_function(d, &e, 1, "deep", null, NULL, NULL), 0);
   fclose(null);
   bg_dag_free(d);
@@ -539,7 +542,7 @@ static void test_tape_ops_and_explain(void **state) {
   char *buf = NULL;
   size_t len = 0;
   FILE *f = open_memstream(&buf, &len);
-  bg_tape_explain(t, f, test_namer, NULL);
+  bg_emit_tape(t, f, test_namer, NULL);
   fclose(f);
   assert_non_null(strstr(buf, "MULADD   r"));
   assert_non_null(strstr(buf, "= q_ks * k_s + p_mu"));
@@ -643,9 +646,9 @@ static int oom_workload(void) {
     if (bg_tape_work_size(t) <= 4096) bg_tape_eval(t, 0, x, p, NULL, w, out);
     FILE *null = fopen("/dev/null", "w");
     if (null) {
-      bg_tape_explain(t, null, NULL, NULL);
+      bg_emit_tape(t, null, NULL, NULL);
       if (bg_emit_c_function(d, roots, 4, "f", null, NULL, NULL) != 0) rc = -1;
-      if (bg_dag_print(d, roots[1], null, BG_STYLE_LATEX, NULL, NULL) < 0) rc = -1;
+      if (bg_emit_expr(d, roots[1], null, BG_STYLE_LATEX, NULL, NULL) < 0) rc = -1;
       if (bg_dag_depends(d, roots[0], BG_OP_STATE, 6) != 1) rc = -99;
       fclose(null);
     }
@@ -661,7 +664,7 @@ static int oom_workload(void) {
 static void expect_breaks(bg_dag *d, bg_ex e, const bg_time_view *v, const double *want, int nwant, double want_scale) {
   double *br, scale;
   int n;
-  assert_int_equal(bg_dag_time_breaks(d, &e, 1, v, &br, &n, &scale, NULL), 0);
+  assert_int_equal(bg_time_breaks(d, &e, 1, v, &br, &n, &scale, NULL), 0);
   for (int i = 1; i < n; i++)   /* insertion sort: a handful */
     for (int j = i; j > 0 && br[j - 1] > br[j]; j--) {
       double t = br[j];
@@ -722,7 +725,7 @@ static void test_time_breaks(void **state) {
   bg_ex roots[2] = {bg_dag_mul(d, x, u0), u2};
   double *br, scale;
   int n;
-  assert_int_equal(bg_dag_time_breaks(d, roots, 2, &v, &br, &n, &scale, used), 0);
+  assert_int_equal(bg_time_breaks(d, roots, 2, &v, &br, &n, &scale, used), 0);
   assert_true(used[0] && !used[1] && used[2]);
   bg_free(br);
 #undef K
@@ -747,7 +750,7 @@ static void test_print_cut_quotient(void **state) {
   e = bg_dag_add(d, e, q);
   FILE *f = tmpfile();
   assert_non_null(f);
-  bg_dag_print_cut(d, e, f, BG_STYLE_PLAIN, test_namer, NULL, cut_rate, &q);
+  bg_emit_expr_cut(d, e, f, BG_STYLE_PLAIN, test_namer, NULL, cut_rate, &q);
   char buf[256];
   rewind(f);
   buf[fread(buf, 1, sizeof buf - 1, f)] = 0;

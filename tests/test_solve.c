@@ -21,6 +21,7 @@
 
 #include "bg.h"
 #include "bg_mem.h"
+#include "bg_equil.h"
 #include "bg_solve.h"
 
 #define PI 3.14159265358979323846

@@ -1,5 +1,5 @@
 /*
-** bg_expr.h -- the expression DAG, the middle of the engine's pipeline.
+** bg_dag.h -- the expression DAG, the middle of the engine's pipeline.
 **
 ** Every effort, flow, state derivative and output of a compiled bond graph is a node in one
 ** hash-consed DAG: a node is (op, a, b, c, value, index) and structurally equal nodes are the
@@ -12,10 +12,9 @@
 ** every constructor given BG_EX_NONE returns BG_EX_NONE, so a builder may check once at the end
 ** (bg_dag_failed()).  The DAG owns all its nodes; bg_dag_free() releases everything.
 */
-#ifndef BG_EXPR_H
-#define BG_EXPR_H
+#ifndef BG_DAG_H
+#define BG_DAG_H
 
-#include <stdio.h>
 #include <stddef.h>
 
 typedef int bg_ex;
@@ -76,11 +75,6 @@ typedef struct {
   int index;       /* STATE, PARAM, INPUT, UNKNOWN */
 } bg_node;
 
-/* Names for leaves when printing: return the printable name of leaf (op, index). */
-typedef const char *(*bg_leaf_namer)(void *ud, bg_op op, int index);
-
-typedef enum { BG_STYLE_PLAIN, BG_STYLE_LATEX, BG_STYLE_C } bg_print_style;
-
 bg_dag *bg_dag_new(void);             /* NULL on allocation failure; free with bg_dag_free */
 /* Room for n nodes without regrowing (a hint: the DAG grows past it as needed).  -1 when out of
 ** memory (the DAG is unchanged). */
@@ -89,8 +83,15 @@ void bg_dag_free(bg_dag *d);          /* accepts NULL */
 int bg_dag_failed(const bg_dag *d);   /* nonzero once any allocation has failed */
 int bg_dag_size(const bg_dag *d);     /* number of nodes */
 const bg_node *bg_dag_node(const bg_dag *d, bg_ex e);
+/* The kinds of leaf e depends on: bit (1 << op) for each leaf op below it, in O(1). */
+unsigned bg_dag_leaves(const bg_dag *d, bg_ex e);
 const char *bg_op_name(bg_op op);     /* "ADD", ... */
 int bg_op_arity(bg_op op);
+/* The op of a function of the expression language ("sin" ... "max", "if"), BG_OP__COUNT if none. */
+bg_op bg_op_function(const char *name);
+/* The op of a binary operator as the parser stores it ('+', '-', '*', '/', '^', '<', 'l' for <=,
+** '>', 'g' for >=). */
+bg_op bg_op_binary(int c);
 
 /* Constructors: hash-consed, constant-folded, simplified.  Operands BG_EX_NONE -> BG_EX_NONE. */
 bg_ex bg_dag_const(bg_dag *d, double v);
@@ -104,6 +105,10 @@ bg_ex bg_dag_neg(bg_dag *d, bg_ex a);
 
 int bg_dag_is_const(const bg_dag *d, bg_ex e, double *v);  /* 1 and *v if e is a constant */
 
+/* The value of op applied to numbers: the one definition that folding, evaluation and the time
+** analysis share (the tape and the C emitter implement the same semantics). */
+double bg_dag_apply(bg_op op, double a, double b, double c);
+
 /* MIN and MAX of every evaluator: fmin and fmax with min(-0, +0) = -0 and max(-0, +0) = +0 in
 ** either order.  The emitted C defines the same two functions. */
 double bg_fmin(double a, double b);
@@ -115,6 +120,9 @@ bg_ex bg_dag_diff(bg_dag *d, bg_ex e, bg_op leaf_op, int leaf_index);
 /* Replace every leaf (leaf_op, i) for 0 <= i < n by with[i] (BG_EX_NONE in with[] = keep). */
 bg_ex bg_dag_subst(bg_dag *d, bg_ex e, bg_op leaf_op, int n, const bg_ex *with);
 
+/* 1 if e depends on no state, input, time or unknown: a function of the parameters alone. */
+int bg_dag_params_only(const bg_dag *d, bg_ex e);
+
 /* 1 if e depends on any leaf of kind leaf_op (index < 0) or on that exact leaf. */
 int bg_dag_depends(const bg_dag *d, bg_ex e, bg_op leaf_op, int leaf_index);
 
@@ -123,72 +131,22 @@ int bg_dag_depends(const bg_dag *d, bg_ex e, bg_op leaf_op, int leaf_index);
 double bg_dag_eval(const bg_dag *d, bg_ex e, double t, const double *x, const double *p,
                    const double *u, const double *z);
 
-/* ---- where a function of time stops being smooth -----------------------------------------
-** bg_dag_time_breaks reads roots[0..n) as functions of t, with the parameters and inputs as the
-** view says, and finds
-**  - the breakpoints: the times in (t0, t1) at which a non-smooth op switches (step, sign, abs,
-**    min, max, the comparisons, the condition of if, and sqrt or a fractional power at 0)
-**    wherever its switching argument (the operand, or a - b) is affine in t with coefficients
-**    that are numbers: a + b t with b != 0 crosses zero at -a/b;
-**  - the time scale: the shortest 1/|b| over the affine arguments (a + b t) under a smooth op
-**    that is not a polynomial (sin, exp, tanh, a division by a function of t, ...: the time over
-**    which such a term changes by order one), and under a switching argument that is some other
-**    function of t, whose crossings are not found.  HUGE_VAL when there is none.
-** A part that depends on a state, or on an input the view marks as opaque, gives neither (a
-** switch there is a state event, or unknown).  Nothing is added to the DAG. */
-typedef struct {
-  const double *p;      /* PARAM leaf values */
-  int nu;               /* INPUT leaves 0..nu */
-  const bg_ex *u_ex;    /* per input: an expression of t and parameters it stands for, or BG_EX_NONE */
-  const double *u_val;  /* per input without one: its constant value, NaN for an opaque function of t */
-  double t0, t1;        /* the interval the breakpoints are wanted in */
-} bg_time_view;
+/* The non-zero entries of the Jacobian of roots[0..nr) with respect to the leaves (op, 0..nv):
+** *pe (expressions), *pi (row), *pj (column), column by column; the caller frees the three
+** arrays (NULL when *pn = 0 is possible: bg_free accepts it).  0, or -1 when out of memory. */
+int bg_dag_jacobian(bg_dag *d, const bg_ex *roots, int nr, bg_op op, int nv, bg_ex **pe, int **pi, int **pj,
+                    int *pn);
 
-/* *br (unsorted, may repeat; bg_malloc'd, the caller frees it, NULL when *nbr = 0), *nbr and
-** *scale receive the answer; used (nu bytes, may be NULL) gets 1 for every input reached.
-** Returns 0, or -1 when out of memory (nothing to free). */
-int bg_dag_time_breaks(const bg_dag *d, const bg_ex *roots, int n, const bg_time_view *v,
-                       double **br, int *nbr, double *scale, unsigned char *used);
+/* Solve A x = b symbolically (A n x n, row-major node ids; b overwritten by x) by Gaussian
+** elimination with the first pivot that is not the constant 0.  0, 1 when a column has no such
+** pivot (singular), -1 when out of memory. */
+int bg_dag_solve(bg_dag *d, bg_ex *A, bg_ex *b, int n);
 
-/* Print e as an infix expression with minimal parentheses.  Returns the number of characters
-** written (as fprintf). */
-int bg_dag_print(const bg_dag *d, bg_ex e, FILE *out, bg_print_style style, bg_leaf_namer namer,
-                 void *ud);
-
-/* As bg_dag_print, but every node other than e itself for which cut(cut_ud, node) returns a
-** name is printed as that name (the C emitter's locals); cut may return a static buffer. */
-typedef const char *(*bg_node_cut)(void *cut_ud, bg_ex e);
-int bg_dag_print_cut(const bg_dag *d, bg_ex e, FILE *out, bg_print_style style,
-                     bg_leaf_namer namer, void *ud, bg_node_cut cut, void *cut_ud);
-
-/* ---- the tape: the DAG flattened into instructions, evaluated without allocating ------------ */
-
-typedef struct bg_tape bg_tape;
-
-/* Compile the nodes reachable from roots[0..nroots) into a tape whose evaluation writes
-** out[k] = value of roots[k].  The tape keeps no pointer into the DAG.  NULL on failure
-** (allocation, or an UNKNOWN leaf).  Free with bg_tape_free. */
-bg_tape *bg_tape_compile(const bg_dag *d, const bg_ex *roots, int nroots);
-void bg_tape_free(bg_tape *t);            /* accepts NULL */
-int bg_tape_nroots(const bg_tape *t);
-int bg_tape_ninstr(const bg_tape *t);
-size_t bg_tape_work_size(const bg_tape *t);   /* doubles of scratch bg_tape_eval needs */
-
-/* Evaluate: returns 0.  work must hold bg_tape_work_size() doubles; out must not overlap x, p,
-** u or work (later steps read earlier roots back from out).  A tape, like a model, is evaluated
-** by one thread at a time. */
-int bg_tape_eval(const bg_tape *t, double time, const double *x, const double *p, const double *u,
-                 double *work, double *out);
-
-int bg_tape_reads_time(const bg_tape *t);   /* whether any value depends on t */
-
-/* Human-readable listing of the tape (one instruction a line: "r12 = r3 * r7"). */
-void bg_tape_explain(const bg_tape *t, FILE *out, bg_leaf_namer namer, void *ud);
-
-/* Straight-line C for the same roots:
-**   int FUNC(double t, const double *x, const double *p, const double *u, double *out)
-** with one local per shared node, returns 0.  namer gives comments for leaves (may be NULL). */
-int bg_emit_c_function(const bg_dag *d, const bg_ex *roots, int nroots, const char *func,
-                       FILE *out, bg_leaf_namer namer, void *ud);
+/* The nodes reachable from roots[0..nroots), for the back ends (tape, C): *flags (per node up
+** to the largest root: BG_REACH, BG_ROOT) and *uses (per node: how many reachable nodes read it
+** as an operand), both bg_malloc'd for the caller.  Returns the arrays' length (largest root
+** + 1), -1 on failure (an invalid root, or out of memory). */
+enum { BG_REACH = 1, BG_ROOT = 2 };
+int bg_dag_reach(const bg_dag *d, const bg_ex *roots, int nroots, unsigned char **flags, int **uses);
 
 #endif
