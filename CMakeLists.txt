@@ -93,6 +93,8 @@ add_test(NAME app_public_headers COMMAND sh ${CMAKE_SOURCE_DIR}/scripts/check-ap
          ${CMAKE_SOURCE_DIR} ${PLPLOT_INCLUDE_DIRS} ${MATIO_INCLUDE_DIRS} ${JANSSON_INCLUDE_DIRS} ${UDUNITS_INCLUDE_DIRS})
 add_test(NAME exports COMMAND sh ${CMAKE_SOURCE_DIR}/scripts/check-exports.sh $<TARGET_FILE:bgengine>
          $<TARGET_FILE:bgcli> ${CMAKE_SOURCE_DIR}/include)
+# The engine's modules form layers: no include or call cycle, bg_int.h only in the facade.
+add_test(NAME layers COMMAND sh ${CMAKE_SOURCE_DIR}/scripts/check-layers.sh ${CMAKE_SOURCE_DIR}/src $<TARGET_FILE:bgengine>)
 file(GLOB TEST_SCRIPTS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/cli_*.sh)
 foreach(src ${TEST_SCRIPTS})
   get_filename_component(name ${src} NAME_WE)

@@ -198,11 +198,53 @@ static void eq_report(const eq_ctx *e, const double *f, double *score, const cha
   }
 }
 
+/* Damped Newton with minimum-norm least-squares steps from (x, f = f(x)), scratch J, dx, xt, ft:
+** NULL when the residual is below ftol, else why not; *rcp receives the status of the last
+** right-hand side or Jacobian evaluation. */
+static const char *minnorm_newton(eq_ctx *e, lsq_ws *w, double ftol, double *x, double *f, double *J, double *dx,
+                                  double *xt, double *ft, int *rcp) {
+  int n = e->ode->n, rank = 0, rc = *rcp;
+  for (int iter = 0; iter < EQ_MAX_ITERS; iter++) {
+    double fn = norm2(f, n), lambda = 1.0;
+    int accepted = 0;
+    if (max_abs(f, n) <= ftol) return NULL;
+    if ((rc = eq_jac(e, x, f, J, ft)) != 0) {
+      *rcp = rc;
+      return "the Jacobian cannot be evaluated";
+    }
+    for (int i = 0; i < n; i++) dx[i] = -f[i];
+    if (lsq_solve(w, J, dx, &rank) != 0) {
+      *rcp = rc;
+      return "the singular value decomposition of the Jacobian did not converge";
+    }
+    for (int ls = 0; ls < 40 && !accepted; ls++, lambda *= 0.5) {
+      for (int i = 0; i < n; i++) xt[i] = x[i] + lambda * dx[i];
+      rc = eq_f(e, xt, ft);
+      if (rc < 0) {
+        *rcp = rc;
+        return "the right-hand side failed";
+      }
+      if (rc == 0 && (norm2(ft, n) <= (1.0 - 1e-4 * lambda) * fn || max_abs(ft, n) <= ftol))
+        accepted = 1;
+    }
+    if (!accepted) {
+      *rcp = rc;
+      return rank < n ? "the residual cannot be reduced (the Jacobian is singular and the "
+                        "system may have no equilibrium)"
+                      : "the residual cannot be reduced";
+    }
+    memcpy(x, xt, (size_t)n * sizeof *x);
+    memcpy(f, ft, (size_t)n * sizeof *f);
+  }
+  *rcp = rc;
+  return max_abs(f, n) <= ftol ? NULL : "no convergence within the iteration limit";
+}
+
 int bg_ode_equilibrium(const bg_ode *ode, double t, double *x, double ftol, char *err,
                        size_t errlen) {
   eq_ctx e;
   lsq_ws w;
-  int n, rc, rank = 0, bad, iter, have_f = 0;
+  int n, rc, rank = 0, bad, have_f = 0;
   double *mem, *f, *ft, *xt, *dx, *J, *x0;
   const char *why = NULL;
   if (err && errlen) err[0] = 0;
@@ -279,40 +321,8 @@ int bg_ode_equilibrium(const bg_ode *ode, double t, double *x, double ftol, char
   }
 
   /* Damped Newton with minimum-norm least-squares steps. */
-  for (iter = 0; iter < EQ_MAX_ITERS; iter++) {
-    double fn = norm2(f, n), lambda = 1.0;
-    int accepted = 0;
-    if (max_abs(f, n) <= ftol) goto ok;
-    if ((rc = eq_jac(&e, x, f, J, ft)) != 0) {
-      why = "the Jacobian cannot be evaluated";
-      goto fail;
-    }
-    for (int i = 0; i < n; i++) dx[i] = -f[i];
-    if (lsq_solve(&w, J, dx, &rank) != 0) {
-      why = "the singular value decomposition of the Jacobian did not converge";
-      goto fail;
-    }
-    for (int ls = 0; ls < 40 && !accepted; ls++, lambda *= 0.5) {
-      for (int i = 0; i < n; i++) xt[i] = x[i] + lambda * dx[i];
-      rc = eq_f(&e, xt, ft);
-      if (rc < 0) {
-        why = "the right-hand side failed";
-        goto fail;
-      }
-      if (rc == 0 && (norm2(ft, n) <= (1.0 - 1e-4 * lambda) * fn || max_abs(ft, n) <= ftol))
-        accepted = 1;
-    }
-    if (!accepted) {
-      why = rank < n ? "the residual cannot be reduced (the Jacobian is singular and the "
-                       "system may have no equilibrium)"
-                     : "the residual cannot be reduced";
-      goto fail;
-    }
-    memcpy(x, xt, (size_t)n * sizeof *x);
-    memcpy(f, ft, (size_t)n * sizeof *f);
-  }
-  if (max_abs(f, n) <= ftol) goto ok;
-  why = "no convergence within the iteration limit";
+  why = minnorm_newton(&e, &w, ftol, x, f, J, dx, xt, ft, &rc);
+  if (!why) goto ok;
 
 fail:
   eq_report(&e, have_f ? f : NULL, dx, why, err, errlen);
@@ -551,6 +561,59 @@ static int eq_damped_step(eq_ctx *e, int n, const double *D, const double *b, do
   return 0;
 }
 
+/* Workspace of dgelsd for the stacked m x n system, made on the first step that needs it. */
+typedef struct {
+  double *s, *work;
+  lapack_int *iwork, lwork;
+} lsd_ws;
+
+static void lsd_free(lsd_ws *w) {
+  bg_free(w->s);
+  bg_free(w->work);
+  bg_free(w->iwork);
+}
+
+/* The least-squares step of the stacked system [Js; U^T] dy = b (m = n + k rows of b in, the
+** step in b[0..n) out; A is scratch for m x n): a product with the cached pseudo-inverse when Js
+** is the cache's, else dgelsd, keeping the first iteration's matrix and pseudo-inverse in the
+** cache.  NULL, or why not. */
+static const char *stacked_step(int n, int k, int first, int cached, const double *Js, const double *U, double *A,
+                                double *b, double *scratch, bg_eq_cache *cache, lsd_ws *ws) {
+  int m = n + k;
+  size_t nn = (size_t)n * (size_t)n;
+  if (cached && cache->k == k) {   /* same matrix as the cached one: one matrix-vector product */
+    eq_pinv_step(cache->pinv, n, m, b, scratch);
+    return NULL;
+  }
+  if (!ws->s) {
+    double q = 0, dummy = 0;
+    lapack_int qi = 0, r = 0;
+    LAPACKE_dgelsd_work(LAPACK_COL_MAJOR, m, n, 1, &dummy, m, &dummy, m, &dummy, RCOND, &r, &q, -1, &qi);
+    ws->lwork = (lapack_int)q + 1;
+    ws->s = bg_malloc(((size_t)n + 1) * sizeof *ws->s);
+    ws->work = bg_malloc((size_t)ws->lwork * sizeof *ws->work);
+    ws->iwork = bg_malloc(((size_t)qi + 32 * (size_t)n + 64) * sizeof *ws->iwork);
+    if (!ws->s || !ws->work || !ws->iwork) return "out of memory";
+  }
+  /* A = [Js; U^T] (m x n) */
+  for (int j = 0; j < n; j++) {
+    for (int i = 0; i < n; i++) A[(size_t)i + (size_t)j * m] = Js[(size_t)i + (size_t)j * n];
+    for (int c = 0; c < k; c++) A[(size_t)(n + c) + (size_t)j * m] = U[(size_t)j + (size_t)c * n];
+  }
+  if (cache && first) {   /* remember this matrix and its pseudo-inverse for the next call */
+    if (pseudo_inverse(m, n, A, cache->pinv) == 0) {
+      memcpy(cache->Js, Js, nn * sizeof *Js);
+      memcpy(cache->U, U, (size_t)k * (size_t)n * sizeof *U);
+      cache->k = k;
+      cache->valid = 1;
+    } else cache->valid = 0;
+  }
+  lapack_int r = 0;
+  lapack_int info = LAPACKE_dgelsd_work(LAPACK_COL_MAJOR, m, n, 1, A, m, b, m, ws->s, RCOND, &r, ws->work, ws->lwork,
+                                        ws->iwork);
+  return info != 0 ? "the least-squares step failed" : NULL;
+}
+
 int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const double *scale, double ftol,
                               bg_eq_cache *cache, char *err, size_t errlen) {
   int n = ode ? ode->n : 0, rc = 0, k = 0;
@@ -559,7 +622,6 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
   if (!ode->jac || n == 0) return bg_ode_equilibrium(ode, t, x, ftol, err, errlen);
   if (cache && cache->n != n) cache = NULL;
   if (!(ftol > 0)) ftol = 1e-9;
-  int m = n;   /* rows of the stacked system: n + k, at most 2n */
   size_t nn = (size_t)n * (size_t)n;
   double *mem = bg_malloc((3 * nn + 2 * nn + 10 * (size_t)n + 4) * sizeof *mem);
   if (!mem) {
@@ -571,8 +633,7 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
   for (int i = 0; i < n; i++) D[i] = scale && scale[i] > 0 && isfinite(scale[i]) ? scale[i] : 1.0;
   memcpy(x0, x, (size_t)n * sizeof *x);
   eq_ctx e = {ode, t, 0, -1};
-  double *s = NULL, *work = NULL;
-  lapack_int *iwork = NULL, lwork = 0;
+  lsd_ws ws = {NULL, NULL, NULL, 0};
   const char *why = NULL;
   if (eq_f(&e, x, f)) {
     why = "the right-hand side cannot be evaluated at the initial guess";
@@ -600,48 +661,9 @@ int bg_ode_equilibrium_scaled(const bg_ode *ode, double t, double *x, const doub
         bg_free(mem);
         return bg_ode_equilibrium(ode, t, x, ftol, err, errlen);
       }
-      m = n + k;
-    }
-    if (cached && cache->k == k) {
-      /* same matrix as the cached one: the step is a product with its pseudo-inverse */
-      eq_stacked_rhs(n, k, D, f, U, x0, x, b);
-      eq_pinv_step(cache->pinv, n, m, b, xt);
-      goto step;
-    }
-    if (!s) {   /* dgelsd workspace for the m x n system */
-      double q = 0, dummy = 0;
-      lapack_int qi = 0, r = 0;
-      LAPACKE_dgelsd_work(LAPACK_COL_MAJOR, m, n, 1, &dummy, m, &dummy, m, &dummy, RCOND, &r, &q, -1, &qi);
-      lwork = (lapack_int)q + 1;
-      s = bg_malloc(((size_t)n + 1) * sizeof *s);
-      work = bg_malloc((size_t)lwork * sizeof *work);
-      iwork = bg_malloc(((size_t)qi + 32 * (size_t)n + 64) * sizeof *iwork);
-      if (!s || !work || !iwork) {
-        why = "out of memory";
-        goto fail;
-      }
-    }
-    /* A = [Js; U^T] (m x n), b = [-D f; U^T D (x0 - x)] */
-    for (int j = 0; j < n; j++) {
-      for (int i = 0; i < n; i++) A[(size_t)i + (size_t)j * m] = Js[(size_t)i + (size_t)j * n];
-      for (int c = 0; c < k; c++) A[(size_t)(n + c) + (size_t)j * m] = U[(size_t)j + (size_t)c * n];
     }
     eq_stacked_rhs(n, k, D, f, U, x0, x, b);
-    if (cache && iter == 0) {   /* remember this matrix and its pseudo-inverse for the next call */
-      if (pseudo_inverse(m, n, A, cache->pinv) == 0) {
-        memcpy(cache->Js, Js, nn * sizeof *Js);
-        memcpy(cache->U, U, (size_t)k * (size_t)n * sizeof *U);
-        cache->k = k;
-        cache->valid = 1;
-      } else cache->valid = 0;
-    }
-    lapack_int r = 0;
-    lapack_int info = LAPACKE_dgelsd_work(LAPACK_COL_MAJOR, m, n, 1, A, m, b, m, s, RCOND, &r, work, lwork, iwork);
-    if (info != 0) {
-      why = "the least-squares step failed";
-      goto fail;
-    }
-  step:;
+    if ((why = stacked_step(n, k, iter == 0, cached, Js, U, A, b, xt, cache, &ws))) goto fail;
     /* damped step in x = D^-1 y */
     double lambda;
     if (!eq_damped_step(&e, n, D, b, ftol, x, f, xt, ft, &lambda)) {
@@ -672,10 +694,12 @@ fail:
     eq_f(&e, x0, f);
     eq_report(&e, f, score, why, err, errlen);
   }
-  bg_free(mem); bg_free(s); bg_free(work); bg_free(iwork);
+  bg_free(mem);
+  lsd_free(&ws);
   return BG_ESOLVER;
 ok:
-  bg_free(mem); bg_free(s); bg_free(work); bg_free(iwork);
+  bg_free(mem);
+  lsd_free(&ws);
   return 0;
 }
 

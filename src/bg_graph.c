@@ -194,77 +194,84 @@ static int unit_factor(elab *m, const char *unit, const bg_loc *loc, double *fac
 static int elab_scope(elab *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *args_use, bg_scope *args_scope);
 static int elab_init(elab *m, bg_scope *s, const bg_stmt *t);
 
-/* Declarations of one scope, then its instances, then its connections. */
-static int elab_scope(elab *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use, bg_scope *use_scope) {
-  int rc;
-  /* pass 1: declarations */
-  for (int i = 0; i < n; i++) {
+/* param := 'param' NAME '=' expr [UNIT], its value replaced by the instance's argument if the
+** `use` that instantiates the scope gives one. */
+static int decl_param(elab *m, bg_scope *s, const bg_stmt *t, const bg_stmt *use, bg_scope *use_scope) {
+  bg_ax *ax = t->expr;
+  bg_scope *axs = s;
+  const char *unit = t->unit;
+  bg_loc loc = t->name_loc;
+  if (use) {
+    for (int k = 0; k < use->n; k++)
+      if (strcmp(use->args[k].name, t->name) == 0) {
+        ax = use->args[k].value;
+        axs = use_scope;
+        unit = "";
+        loc = use->args[k].loc;
+      }
+  }
+  int rc = add_param(m, s, t->name, ax, axs, unit, &loc);
+  if (rc) return rc;
+  bg_param *p = &m->g->params[m->g->nparams - 1];
+  return unit_factor(m, p->unit, &t->unit_loc, &p->factor, &p->offset);
+}
+
+static int decl_input(elab *m, bg_scope *s, const bg_stmt *t) {
+  if (bg_mem_grow((void **)&m->g->inputs, &m->g->capinputs, m->g->ninputs + 1, sizeof *m->g->inputs)) return oom(m);
+  bg_input *u = &m->g->inputs[m->g->ninputs];
+  memset(u, 0, sizeof *u);
+  u->name = flat_name(m, s, t->name);
+  if (!u->name) return oom(m);
+  u->ax = t->expr;
+  u->scope = s;
+  u->unit = t->unit;
+  u->loc = t->name_loc;
+  m->g->ninputs++;
+  int rc = unit_factor(m, t->unit, &t->unit_loc, &u->factor, &u->offset);
+  return rc ? rc : declare(m, s, t->name, BG_SYM_INPUT, m->g->ninputs - 1, NULL, &t->name_loc);
+}
+
+static int decl_output(elab *m, bg_scope *s, const bg_stmt *t) {
+  if (bg_mem_grow((void **)&m->g->outputs, &m->g->capoutputs, m->g->noutputs + 1, sizeof *m->g->outputs)) return oom(m);
+  bg_output *o = &m->g->outputs[m->g->noutputs];
+  memset(o, 0, sizeof *o);
+  o->name = flat_name(m, s, t->name);
+  if (!o->name) return oom(m);
+  o->ax = t->expr;
+  o->scope = s;
+  o->unit = t->unit;
+  o->loc = t->name_loc;
+  m->g->noutputs++;
+  int rc = unit_factor(m, t->unit, &t->unit_loc, &o->factor, &o->offset);
+  return rc ? rc : declare(m, s, t->name, BG_SYM_OUTPUT, m->g->noutputs - 1, NULL, &t->name_loc);
+}
+
+/* Pass 1: the scope's parameters, inputs, outputs and nodes; every argument of the `use` must
+** name one of its parameters. */
+static int declarations(elab *m, bg_scope *s, bg_stmt *st, int n, const bg_stmt *use, bg_scope *use_scope) {
+  int rc = 0;
+  for (int i = 0; i < n && !rc; i++) {
     bg_stmt *t = &st[i];
     switch (t->kind) {
-      case BG_ST_PARAM: {
-        bg_ax *ax = t->expr;
-        bg_scope *axs = s;
-        const char *unit = t->unit;
-        bg_loc loc = t->name_loc;
-        if (use) {
-          for (int k = 0; k < use->n; k++)
-            if (strcmp(use->args[k].name, t->name) == 0) {
-              ax = use->args[k].value;
-              axs = use_scope;
-              unit = "";
-              loc = use->args[k].loc;
-            }
-        }
-        if ((rc = add_param(m, s, t->name, ax, axs, unit, &loc))) return rc;
-        bg_param *p = &m->g->params[m->g->nparams - 1];
-        if ((rc = unit_factor(m, p->unit, &t->unit_loc, &p->factor, &p->offset))) return rc;
-        break;
-      }
-      case BG_ST_INPUT: {
-        if (bg_mem_grow((void **)&m->g->inputs, &m->g->capinputs, m->g->ninputs + 1, sizeof *m->g->inputs)) return oom(m);
-        bg_input *u = &m->g->inputs[m->g->ninputs];
-        memset(u, 0, sizeof *u);
-        u->name = flat_name(m, s, t->name);
-        if (!u->name) return oom(m);
-        u->ax = t->expr;
-        u->scope = s;
-        u->unit = t->unit;
-        u->loc = t->name_loc;
-        m->g->ninputs++;
-        if ((rc = unit_factor(m, t->unit, &t->unit_loc, &u->factor, &u->offset))) return rc;
-        if ((rc = declare(m, s, t->name, BG_SYM_INPUT, m->g->ninputs - 1, NULL, &t->name_loc))) return rc;
-        break;
-      }
-      case BG_ST_OUTPUT: {
-        if (bg_mem_grow((void **)&m->g->outputs, &m->g->capoutputs, m->g->noutputs + 1, sizeof *m->g->outputs)) return oom(m);
-        bg_output *o = &m->g->outputs[m->g->noutputs];
-        memset(o, 0, sizeof *o);
-        o->name = flat_name(m, s, t->name);
-        if (!o->name) return oom(m);
-        o->ax = t->expr;
-        o->scope = s;
-        o->unit = t->unit;
-        o->loc = t->name_loc;
-        m->g->noutputs++;
-        if ((rc = unit_factor(m, t->unit, &t->unit_loc, &o->factor, &o->offset))) return rc;
-        if ((rc = declare(m, s, t->name, BG_SYM_OUTPUT, m->g->noutputs - 1, NULL, &t->name_loc))) return rc;
-        break;
-      }
-      case BG_ST_ELEM:
-        if ((rc = add_node(m, s, t))) return rc;
-        break;
+      case BG_ST_PARAM: rc = decl_param(m, s, t, use, use_scope); break;
+      case BG_ST_INPUT: rc = decl_input(m, s, t); break;
+      case BG_ST_OUTPUT: rc = decl_output(m, s, t); break;
+      case BG_ST_ELEM: rc = add_node(m, s, t); break;
       default: break;
     }
   }
-  if (use) {   /* every argument must name a declared parameter */
-    for (int k = 0; k < use->n; k++) {
-      bg_sym *y = local(s, use->args[k].name, strlen(use->args[k].name));
-      if (!y || y->kind != BG_SYM_PARAM)
-        return bg_err_set(m->err, BG_ENAME, &use->args[k].loc, "subsystem '%s' has no parameter '%s'", use->target,
+  for (int k = 0; use && !rc && k < use->n; k++) {
+    bg_sym *y = local(s, use->args[k].name, strlen(use->args[k].name));
+    if (!y || y->kind != BG_SYM_PARAM)
+      return bg_err_set(m->err, BG_ENAME, &use->args[k].loc, "subsystem '%s' has no parameter '%s'", use->target,
                         use->args[k].name);
-    }
   }
-  /* pass 2: instances */
+  return rc;
+}
+
+/* Pass 2: use := 'use' SUBSYSTEM INSTANCE [...]: a child scope, elaborated whole. */
+static int instances(elab *m, bg_scope *s, bg_stmt *st, int n) {
+  int rc;
   for (int i = 0; i < n; i++) {
     bg_stmt *t = &st[i];
     if (t->kind != BG_ST_USE) continue;
@@ -283,82 +290,98 @@ static int elab_scope(elab *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use, bg
     if ((rc = declare(m, s, t->name, BG_SYM_SCOPE, -1, child, &t->name_loc))) return rc;
     if ((rc = elab_scope(m, child, def->stmts, def->nstmts, t, s))) return rc;
   }
-  /* pass 3: ports, bonds, inits */
+  return 0;
+}
+
+/* End j (0 tail, 1 head) of bond b at node nd, on the port the text names or, without one, for
+** power in the first free port counted from 1, for power out the first free from the last. */
+static int attach(elab *m, int b, int j, bg_node_t *nd, const bg_endpoint *e) {
+  bg_bond *bd = &m->g->bonds[b];
+  int p = e->port;
+  if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) {
+    if (p) return bg_err_set(m->err, BG_EMODEL, &e->loc, "junction '%s' has no numbered ports", nd->name);
+    if (jbond_room(nd)) return oom(m);
+    bg_jbonds(nd)[nd->njb++] = b;
+    return 0;
+  }
+  if (p > nd->n)
+    return bg_err_set(m->err, BG_EMODEL, &e->loc, "%s '%s' has %d port%s, not port %d", bg_ekind_synopsis(nd->kind),
+                      nd->name, nd->n, nd->n == 1 ? "" : "s", p);
+  if (!p) {
+    if (j == 1) {
+      for (int q = 1; q <= nd->n && !p; q++)
+        if (bg_ports(nd)[q - 1] < 0) p = q;
+    } else {
+      for (int q = nd->n; q >= 1 && !p; q--)
+        if (bg_ports(nd)[q - 1] < 0) p = q;
+    }
+    if (!p)
+      return bg_err_set(m->err, BG_EMODEL, &e->loc, "%s '%s' already has all its %d bond%s", bg_ekind_synopsis(nd->kind),
+                        nd->name, nd->n, nd->n == 1 ? "" : "s");
+  }
+  if (bg_ports(nd)[p - 1] >= 0)
+    return bg_err_set(m->err, BG_EMODEL, &e->loc, "port %d of %s '%s' already has a bond", p, bg_ekind_synopsis(nd->kind),
+                      nd->name);
+  bg_ports(nd)[p - 1] = b;
+  if (j == 0) bd->tail_port = p;
+  else bd->head_port = p;
+  return 0;
+}
+
+/* bond := 'bond' [LABEL ':'] endpoint '->' endpoint {'->' endpoint}: one bond per arrow. */
+static int elab_bond(elab *m, bg_scope *s, const bg_stmt *t) {
+  int rc;
+  for (int k = 0; k + 1 < t->n; k++) {
+    bg_endpoint *e[2] = {&t->ends[k], &t->ends[k + 1]};
+    int idx[2];
+    for (int j = 0; j < 2; j++) {
+      bg_sym *y;
+      if (bg_graph_lookup(s, e[j]->ref, &y, 0) || y->kind != BG_SYM_NODE)
+        return bg_err_set(m->err, BG_ENAME, &e[j]->loc, "bond to unknown node '%s'", e[j]->ref);
+      idx[j] = y->index;
+    }
+    if (bg_mem_grow((void **)&m->g->bonds, &m->g->capbonds, m->g->nbonds + 1, sizeof *m->g->bonds)) return oom(m);
+    int b = m->g->nbonds;
+    bg_bond *bd = &m->g->bonds[b];
+    memset(bd, 0, sizeof *bd);
+    bd->tail = idx[0];
+    bd->head = idx[1];
+    bd->loc = e[0]->loc;
+    bd->loop_var = -1;
+    if (t->label) {
+      bd->label = flat_name(m, s, t->label);
+      if (!bd->label) return oom(m);
+    }
+    m->g->nbonds++;
+    if (idx[0] == idx[1]) return bg_err_set(m->err, BG_EMODEL, &e[0]->loc, "bond from '%s' to itself", e[0]->ref);
+    for (int j = 0; j < 2; j++)
+      if ((rc = attach(m, b, j, &m->g->nodes[idx[j]], e[j]))) return rc;
+    if (t->label && (rc = declare(m, s, t->label, BG_SYM_BOND, b, NULL, &t->name_loc))) return rc;
+  }
+  return 0;
+}
+
+/* Declarations of one scope, then its instances, then its connections (ports, then bonds and
+** inits). */
+static int elab_scope(elab *m, bg_scope *s, bg_stmt *st, int n, bg_stmt *use, bg_scope *use_scope) {
+  int rc;
+  if ((rc = declarations(m, s, st, n, use, use_scope)) || (rc = instances(m, s, st, n))) return rc;
   for (int i = 0; i < n; i++) {
     bg_stmt *t = &st[i];
     if (t->kind == BG_ST_PORT) {
       bg_sym *y;
       if (bg_graph_lookup(s, t->target, &y, 0) || y->kind != BG_SYM_NODE)
         return bg_err_set(m->err, BG_ENAME, &t->target_loc, "port '%s' exposes '%s', which is not a node of subsystem '%s'",
-                        t->name, t->target, s->def->name);
+                          t->name, t->target, s->def->name);
       if (strcmp(t->name, t->target) == 0) continue;   /* already visible under that name */
       if ((rc = declare(m, s, t->name, BG_SYM_NODE, y->index, NULL, &t->name_loc))) return rc;
     }
   }
   for (int i = 0; i < n; i++) {
     bg_stmt *t = &st[i];
-    if (t->kind == BG_ST_BOND) {
-      for (int k = 0; k + 1 < t->n; k++) {
-        bg_endpoint *e[2] = {&t->ends[k], &t->ends[k + 1]};
-        int idx[2], port[2];
-        for (int j = 0; j < 2; j++) {
-          bg_sym *y;
-          if (bg_graph_lookup(s, e[j]->ref, &y, 0) || y->kind != BG_SYM_NODE)
-            return bg_err_set(m->err, BG_ENAME, &e[j]->loc, "bond to unknown node '%s'", e[j]->ref);
-          idx[j] = y->index;
-          port[j] = e[j]->port;
-        }
-        if (bg_mem_grow((void **)&m->g->bonds, &m->g->capbonds, m->g->nbonds + 1, sizeof *m->g->bonds)) return oom(m);
-        int b = m->g->nbonds;
-        bg_bond *bd = &m->g->bonds[b];
-        memset(bd, 0, sizeof *bd);
-        bd->tail = idx[0];
-        bd->head = idx[1];
-        bd->loc = e[0]->loc;
-        bd->loop_var = -1;
-        if (t->label) {
-          bd->label = flat_name(m, s, t->label);
-          if (!bd->label) return oom(m);
-        }
-        m->g->nbonds++;
-        if (idx[0] == idx[1]) return bg_err_set(m->err, BG_EMODEL, &e[0]->loc, "bond from '%s' to itself", e[0]->ref);
-        for (int j = 0; j < 2; j++) {
-          bg_node_t *nd = &m->g->nodes[idx[j]];
-          if (nd->kind == BG_E_J0 || nd->kind == BG_E_J1) {
-            if (port[j]) return bg_err_set(m->err, BG_EMODEL, &e[j]->loc, "junction '%s' has no numbered ports", nd->name);
-            if (jbond_room(nd)) return oom(m);
-            bg_jbonds(nd)[nd->njb++] = b;
-            continue;
-          }
-          int p = port[j];
-          if (p > nd->n)
-            return bg_err_set(m->err, BG_EMODEL, &e[j]->loc, "%s '%s' has %d port%s, not port %d", bg_ekind_synopsis(nd->kind),
-                            nd->name, nd->n, nd->n == 1 ? "" : "s", p);
-          if (!p) {
-            /* power in: first free port from 1; power out: first free from the last */
-            if (j == 1) {
-              for (int q = 1; q <= nd->n && !p; q++)
-                if (bg_ports(nd)[q - 1] < 0) p = q;
-            } else {
-              for (int q = nd->n; q >= 1 && !p; q--)
-                if (bg_ports(nd)[q - 1] < 0) p = q;
-            }
-            if (!p)
-              return bg_err_set(m->err, BG_EMODEL, &e[j]->loc, "%s '%s' already has all its %d bond%s", bg_ekind_synopsis(nd->kind),
-                              nd->name, nd->n, nd->n == 1 ? "" : "s");
-          }
-          if (bg_ports(nd)[p - 1] >= 0)
-            return bg_err_set(m->err, BG_EMODEL, &e[j]->loc, "port %d of %s '%s' already has a bond", p, bg_ekind_synopsis(nd->kind),
-                            nd->name);
-          bg_ports(nd)[p - 1] = b;
-          if (j == 0) bd->tail_port = p;
-          else bd->head_port = p;
-        }
-        if (t->label && (rc = declare(m, s, t->label, BG_SYM_BOND, b, NULL, &t->name_loc))) return rc;
-      }
-    } else if (t->kind == BG_ST_INIT && (rc = elab_init(m, s, t))) {
-      return rc;
-    }
+    if (t->kind == BG_ST_BOND) rc = elab_bond(m, s, t);
+    else if (t->kind == BG_ST_INIT) rc = elab_init(m, s, t);
+    if (rc) return rc;
   }
   return 0;
 }
