@@ -11,7 +11,9 @@ option(CTBA_WERROR "Treat warnings as errors" OFF)
 option(CTBA_SANITIZE "Build with ASan + UBSan" OFF)
 option(CTBA_FUZZ "Build the libFuzzer parser target (clang)" OFF)
 
-add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wno-unused-parameter)
+# -Wno-missing-field-initializers: a positional initialiser of a struct that later grew fields
+# (bg_sim_opts) zeroes the new ones, which is their default.
+add_compile_options(-Wall -Wextra -Wpedantic -Wshadow -Wno-unused-parameter -Wno-missing-field-initializers)
 add_compile_definitions(_POSIX_C_SOURCE=200809L)
 if(CTBA_WERROR)
   add_compile_options(-Werror)

@@ -149,6 +149,17 @@ typedef struct {
   double rtol, atol;      /* defaults 1e-8, 1e-10 */
   double h_max;           /* largest step; 0 = the default bound above, HUGE_VAL = none */
   long max_steps;         /* per output interval (plus its length / h_max); 0 = default */
+  /* Fields added later; a positional initialiser of the four above leaves them 0 (the default).
+  ** max_order: the largest order of CVODE's BDF method, 1..5 (0 = 5).  A lightly damped stiff
+  ** mode (a stiff bushing) lies outside the stability region of orders 3-5 unless the step is
+  ** small, so CVODE takes many small steps at high order; max_order 2 (A-stable) or 3 lets it
+  ** step over such modes.  stab_lim_det: 1 turns on CVODE's stability-limit detection
+  ** (CVodeSetStabLimDet), which lowers the order when it finds the step limited by stability
+  ** rather than accuracy; it acts at orders 3 and above.  Either changes the step sequence, so
+  ** answers agree with the default's to the tolerances, not bit for bit.  BG_EARG for values
+  ** outside these ranges. */
+  int max_order;
+  int stab_lim_det;
 } bg_sim_opts;
 
 /* Called at every output time with the state and the outputs; nonzero stops. */

@@ -20,6 +20,7 @@
 #include <math.h>
 #include <stdarg.h>
 #include <stdio.h>
+#include <stdlib.h>
 #include <string.h>
 
 /* The first error of the build is kept (later ones are consequences). */
@@ -42,6 +43,8 @@ typedef struct {
   const char *what;  /* "output 'y'" for messages, or NULL: then the law of node 'node' */
   int node;
   const char *part;  /* "law" or "matrix" when what is NULL */
+  int nports;        /* a C-field's energy: q.1 .. q.nports are its states from state0 on */
+  int state0;
 } conv_ctx;
 
 /* The description of what is being converted, formatted only when a message needs it. */
@@ -85,14 +88,57 @@ static bg_ex node_signal(bg_eqb *E, int n, int want_flow, const bg_loc *loc, con
 
 static bg_ex conv(bg_eqb *E, const bg_ax *a, bg_scope *s, const conv_ctx *cx);
 
+/* What a stored energy may be a function of, for messages. */
+static const char *own_state(const conv_ctx *cx) {
+  return cx->nports ? "displacements q.1, q.2, ..." : cx->var == 'p' ? "momentum p" : "displacement q";
+}
+
+/* A name a stored energy may not use. */
+static bg_ex energy_refused(bg_eqb *E, const bg_ax *a, const conv_ctx *cx) {
+  bg_eqn_fail(E, BG_ENAME, &a->loc, "'%s' cannot be used in %s: a stored energy is a function of the element's own %s and "
+              "of parameters only (so that its power balance holds exactly)", a->name, what_of(E, cx), own_state(cx));
+  return BG_EX_NONE;
+}
+
+/* The field's own state q.k of a C-field's energy, or BG_EX_NONE when the name is not one. */
+static bg_ex field_state(bg_eqb *E, const char *name, const conv_ctx *cx) {
+  if (!cx->nports || name[0] != 'q' || name[1] != '.' || !name[2] || strspn(name + 2, "0123456789") != strlen(name + 2) ||
+      strlen(name + 2) > 6)
+    return BG_EX_NONE;
+  int k = atoi(name + 2);
+  return k >= 1 && k <= cx->nports ? bg_dag_leaf(E->d, BG_OP_STATE, cx->state0 + k - 1) : BG_EX_NONE;
+}
+
+/* signal := 'signal' NAME '=' expr: converted once, in its own scope, whoever uses it. */
+static bg_ex signal_ex(bg_eqb *E, int k) {
+  if (E->sig_memo[k] != BG_EX_NONE) return E->sig_memo[k];
+  bg_signal *y = &E->g->signals[k];
+  if (E->sig_busy[k]) {
+    bg_eqn_fail(E, BG_EMODEL, &y->loc, "signal '%s' is defined in terms of itself", y->name);
+    return BG_EX_NONE;
+  }
+  char what[300];
+  snprintf(what, sizeof what, "signal '%s'", y->name);
+  conv_ctx cx = {0, BG_EX_NONE, BG_CONV_SIGNAL, what, 0, NULL, 0, 0};
+  E->sig_busy[k] = 1;
+  bg_ex r = conv(E, y->ax, y->scope, &cx);
+  E->sig_busy[k] = 0;
+  return E->sig_memo[k] = r;
+}
+
 static bg_ex conv_name(bg_eqb *E, const bg_ax *a, bg_scope *s, const conv_ctx *cx) {
   bg_dag *d = E->d;
   bg_graph *g = E->g;
   if (cx->var && a->name[0] == cx->var && a->name[1] == 0) return cx->var_ex;
+  bg_ex own = field_state(E, a->name, cx);
+  if (own != BG_EX_NONE) return own;
   bg_sym *y;
   if (bg_graph_lookup(s, a->name, &y, 1) == 0) {
     switch (y->kind) {
       case BG_SYM_PARAM: return bg_dag_leaf(d, BG_OP_PARAM, y->index);
+      case BG_SYM_SIGNAL:
+        if (cx->mode != BG_CONV_SIGNAL) break;   /* a signal may depend on anything */
+        return signal_ex(E, y->index);
       case BG_SYM_INPUT:
         if (cx->mode != BG_CONV_SIGNAL) break;   /* an input's default may use only t and parameters */
         return bg_dag_leaf(d, BG_OP_INPUT, y->index);
@@ -108,11 +154,13 @@ static bg_ex conv_name(bg_eqb *E, const bg_ax *a, bg_scope *s, const conv_ctx *c
       }
       default: break;
     }
+    if (cx->mode == BG_CONV_ENERGY) return energy_refused(E, a, cx);
     if (cx->mode == BG_CONV_PARAM) bg_eqn_fail(E, BG_ENAME, &a->loc, "'%s' cannot be used in %s: only numbers and parameters", a->name, what_of(E, cx));
     else if (cx->mode == BG_CONV_TIME) bg_eqn_fail(E, BG_ENAME, &a->loc, "'%s' cannot be used in %s: only t, numbers and parameters", a->name, what_of(E, cx));
     else bg_eqn_fail(E, BG_ENAME, &a->loc, "'%s' cannot be used as a value in %s", a->name, what_of(E, cx));
     return BG_EX_NONE;
   }
+  if (strcmp(a->name, "t") == 0 && cx->mode == BG_CONV_ENERGY) return energy_refused(E, a, cx);
   if (strcmp(a->name, "t") == 0 && cx->mode != BG_CONV_PARAM) return bg_dag_leaf(d, BG_OP_TIME, 0);
   if (strcmp(a->name, "pi") == 0) return bg_dag_const(d, 3.14159265358979323846);
   bg_eqn_fail(E, BG_ENAME, &a->loc, "unknown name '%s' in %s", a->name, what_of(E, cx));
@@ -243,16 +291,33 @@ static bg_ex finite_or_fail(bg_eqb *E, bg_ex e, const conv_ctx *cx, const bg_loc
 
 bg_ex bg_eqn_law(bg_eqb *E, int n, char var, bg_ex var_ex) {
   bg_node_t *nd = &E->g->nodes[n];
-  conv_ctx cx = {var, var_ex, BG_CONV_SIGNAL, NULL, n, "law"};
+  conv_ctx cx = {var, var_ex, BG_CONV_SIGNAL, NULL, n, "law", 0, 0};
   if (var) return conv(E, nd->law_ax, nd->scope, &cx);
-  if (E->modulus[n] == BG_EX_NONE)
-    E->modulus[n] = finite_or_fail(E, conv(E, nd->law_ax, nd->scope, &cx), &cx, &nd->law_ax->loc);
+  if (E->modulus[n] == BG_EX_NONE) {
+    bg_ex e = finite_or_fail(E, conv(E, nd->law_ax, nd->scope, &cx), &cx, &nd->law_ax->loc);
+    E->modulus[n] = e;
+    /* the modulus of a linear inertia or compliance must not be negative: checked now and on
+    ** every change of the parameters when it is a number or a function of them */
+    if (bg_storage_reducible(nd) && bg_dag_params_only(E->d, e) && !E->status)
+      E->status = bg_param_check_modulus(E->checks, E->g, E->d, n, e, E->pval, E->err);
+  }
   return E->modulus[n];
+}
+
+/* Node n's stored energy E (an energy-form law: C E = ..., I E = ..., CF E = ...), a function of
+** its own state and parameters alone; memoized with the moduli. */
+bg_ex bg_eqn_energy(bg_eqb *E, int n) {
+  bg_node_t *nd = &E->g->nodes[n];
+  if (E->modulus[n] != BG_EX_NONE) return E->modulus[n];
+  conv_ctx cx = {nd->kind == BG_E_I ? 'p' : 'q', bg_dag_leaf(E->d, BG_OP_STATE, nd->state0), BG_CONV_ENERGY, NULL, n,
+                 "energy", nd->kind == BG_E_CF ? nd->n : 0, nd->state0};
+  if (nd->kind == BG_E_CF) cx.var = 0;
+  return E->modulus[n] = conv(E, nd->law_ax, nd->scope, &cx);
 }
 
 static bg_ex matrix_entry(bg_eqb *E, int n, int i, int j) {
   bg_node_t *nd = &E->g->nodes[n];
-  conv_ctx cx = {0, BG_EX_NONE, BG_CONV_SIGNAL, NULL, n, "matrix"};
+  conv_ctx cx = {0, BG_EX_NONE, BG_CONV_SIGNAL, NULL, n, "matrix", 0, 0};
   return finite_or_fail(E, conv(E, nd->matrix[i * nd->n + j], nd->scope, &cx), &cx, &nd->matrix[i * nd->n + j]->loc);
 }
 
@@ -262,7 +327,7 @@ int bg_eqn_fields(bg_eqb *E) {
   bg_graph *g = E->g;
   for (int n = 0; n < g->nnodes && !E->status; n++) {
     bg_node_t *nd = &g->nodes[n];
-    if (nd->kind != BG_E_CF && nd->kind != BG_E_IF) continue;
+    if ((nd->kind != BG_E_CF && nd->kind != BG_E_IF) || nd->law == 'E') continue;   /* an energy's Hessian is symmetric */
     int k = nd->n, by_value = 0;
     bg_ex *K = bg_malloc(((size_t)k * (size_t)k + 1) * sizeof *K);
     if (!K) return bg_eqn_fail(E, BG_ENOMEM, NULL, "out of memory%s%s", "", "");
@@ -281,14 +346,7 @@ int bg_eqn_fields(bg_eqb *E) {
         E->status = bg_param_field_error(g, n, i, j, why, E->err);
       }
     if (!E->status && by_value) {
-      double *p = bg_malloc(((size_t)g->nparams + 1) * sizeof *p);
-      if (!p) {
-        bg_free(K);
-        return bg_eqn_fail(E, BG_ENOMEM, NULL, "out of memory%s%s", "", "");
-      }
-      for (int i = 0; i < g->nparams; i++) p[i] = g->params[i].value;
-      E->status = bg_param_check_field(E->checks, g, E->d, n, K, p, E->err);   /* K kept or freed */
-      bg_free(p);
+      E->status = bg_param_check_field(E->checks, g, E->d, n, K, E->pval, E->err);   /* K kept or freed */
       continue;
     }
     bg_free(K);
@@ -343,9 +401,11 @@ bg_ex bg_eqn_effort_by(bg_eqb *E, int n, int b) {
       bg_ex q = bg_dag_leaf(d, BG_OP_STATE, nd->state0);
       if (nd->law == 'k') return bg_dag_mul(d, bg_eqn_law(E, n, 0, BG_EX_NONE), q);
       if (nd->law == 'c') return bg_dag_div(d, q, bg_eqn_law(E, n, 0, BG_EX_NONE));
+      if (nd->law == 'E') return bg_dag_diff(d, bg_eqn_energy(E, n), BG_OP_STATE, nd->state0);   /* e = dE/dq */
       return bg_eqn_law(E, n, 'q', q);
     }
     case BG_E_CF: {
+      if (nd->law == 'E') return bg_dag_diff(d, bg_eqn_energy(E, n), BG_OP_STATE, nd->state0 + port - 1);
       bg_ex s = bg_dag_const(d, 0);
       for (int j = 0; j < nd->n; j++)
         s = bg_dag_add(d, s, bg_dag_mul(d, matrix_entry(E, n, port - 1, j), bg_dag_leaf(d, BG_OP_STATE, nd->state0 + j)));
@@ -410,7 +470,9 @@ bg_ex bg_eqn_flow_by(bg_eqb *E, int n, int b) {
     case BG_E_I: {
       if (nd->derivative) break;
       bg_ex p = bg_dag_leaf(d, BG_OP_STATE, nd->state0);
-      bg_ex f = nd->law == 'm' ? bg_dag_div(d, p, bg_eqn_law(E, n, 0, BG_EX_NONE)) : bg_eqn_law(E, n, 'p', p);
+      bg_ex f = nd->law == 'm'   ? bg_dag_div(d, p, bg_eqn_law(E, n, 0, BG_EX_NONE))
+                : nd->law == 'E' ? bg_dag_diff(d, bg_eqn_energy(E, n), BG_OP_STATE, nd->state0)   /* f = dE/dp */
+                                 : bg_eqn_law(E, n, 'p', p);
       return bg_eqn_sgn(E, sg, f);
     }
     case BG_E_IF: return bg_eqn_sgn(E, sg, bg_eqn_ifield_flow(E, n, port));
@@ -518,7 +580,7 @@ bg_ex bg_eqn_flow(bg_eqb *E, int b) {
 
 
 bg_ex bg_eqn_convert(bg_eqb *E, const bg_ax *a, bg_scope *s, bg_conv_mode mode, const char *what) {
-  conv_ctx cx = {0, BG_EX_NONE, mode, what, 0, NULL};
+  conv_ctx cx = {0, BG_EX_NONE, mode, what, 0, NULL, 0, 0};
   return conv(E, a, s, &cx);
 }
 
@@ -536,10 +598,16 @@ int bg_eqn_begin(bg_eqb *E, bg_graph *g, bg_dag *d, bg_param_checks *checks, bg_
   E->modulus = bg_malloc(((size_t)g->nnodes + 1) * sizeof(bg_ex));
   E->zbond = bg_malloc(((size_t)nb + 1) * sizeof(int));
   E->znode = bg_malloc(((size_t)nb + 1) * sizeof(int));
-  if (!d || !E->e_memo || !E->f_memo || !E->e_busy || !E->f_busy || !E->modulus || !E->zbond || !E->znode)
+  E->sig_memo = bg_malloc(((size_t)g->nsignals + 1) * sizeof(bg_ex));
+  E->sig_busy = bg_calloc((size_t)g->nsignals + 1, 1);
+  E->pval = bg_malloc(((size_t)g->nparams + 1) * sizeof(double));
+  if (!d || !E->e_memo || !E->f_memo || !E->e_busy || !E->f_busy || !E->modulus || !E->zbond || !E->znode || !E->sig_memo ||
+      !E->sig_busy || !E->pval)
     return E->status = bg_err_oom(err);
   for (int b = 0; b < nb; b++) E->e_memo[b] = E->f_memo[b] = BG_EX_NONE;
   for (int n = 0; n < g->nnodes; n++) E->modulus[n] = BG_EX_NONE;
+  for (int k = 0; k < g->nsignals; k++) E->sig_memo[k] = BG_EX_NONE;
+  for (int i = 0; i < g->nparams; i++) E->pval[i] = g->params[i].value;
   return 0;
 }
 
@@ -551,4 +619,7 @@ void bg_eqn_end(bg_eqb *E) {
   bg_free(E->modulus);
   bg_free(E->zbond);
   bg_free(E->znode);
+  bg_free(E->sig_memo);
+  bg_free(E->sig_busy);
+  bg_free(E->pval);
 }

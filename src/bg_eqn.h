@@ -16,17 +16,21 @@
 #include "bg_param.h"
 
 /* What an expression may use: numbers and parameters (initial values), also t (an input's
-** default), or anything the graph senses (laws, moduli, outputs). */
-typedef enum { BG_CONV_PARAM, BG_CONV_TIME, BG_CONV_SIGNAL } bg_conv_mode;
+** default), anything the graph senses (laws, moduli, outputs, signals), or the element's own
+** state and parameters (a stored energy). */
+typedef enum { BG_CONV_PARAM, BG_CONV_TIME, BG_CONV_SIGNAL, BG_CONV_ENERGY } bg_conv_mode;
 
 typedef struct {
   bg_graph *g;
   bg_dag *d;
   bg_err *err;
-  bg_param_checks *checks;   /* value checks found while building (field symmetry) */
+  bg_param_checks *checks;   /* value checks found while building (field symmetry, moduli) */
+  double *pval;              /* the parameters' values, for those checks */
   bg_ex *e_memo, *f_memo;    /* per bond, BG_EX_NONE until built */
   char *e_busy, *f_busy;     /* per bond: being built (a second visit is an algebraic loop) */
-  bg_ex *modulus;            /* per node: TF/GY modulus, linear law parameter */
+  bg_ex *modulus;            /* per node: TF/GY modulus, linear law parameter, or stored energy */
+  bg_ex *sig_memo;           /* per signal, BG_EX_NONE until converted */
+  char *sig_busy;            /* per signal: being converted (a second visit is a cycle) */
   int depth;                 /* recursion depth of the bond walk along a causal path */
   int nz;                    /* algebraic unknowns */
   int *zbond;                /* bond of unknown k */
@@ -50,6 +54,8 @@ bg_ex bg_eqn_flow_by(bg_eqb *E, int n, int b);
 /* Node n's law: its modulus (var 0, memoized), or its nonlinear law with its own variable var
 ** ('p', 'q', 'f') standing for var_ex. */
 bg_ex bg_eqn_law(bg_eqb *E, int n, char var, bg_ex var_ex);
+/* The stored energy of node n with an energy-form law (law 'E'), of its own states alone. */
+bg_ex bg_eqn_energy(bg_eqb *E, int n);
 /* An I-field's flow at port (1-based): M^-1 p, solved symbolically. */
 bg_ex bg_eqn_ifield_flow(bg_eqb *E, int n, int port);
 /* Convert an expression in scope s (what names it in messages: "output 'y'"). */

@@ -7,8 +7,8 @@
 ** in arrays on the graph, names flattened with dots ("front.mus").  Each scope indexes its
 ** symbols by name in a bg_map.  Expressions stay as trees
 ** tied to their scope; the equation builder resolves them once causality is known.
-** Parameters and inputs a subsystem uses without declaring are found by climbing to the
-** instantiating scopes (dynamic scope), so one set of top-level parameters serves a vehicle.
+** Parameters, inputs and signals a subsystem uses without declaring are found by climbing to
+** the instantiating scopes (dynamic scope), so one set of top-level parameters serves a vehicle.
 */
 #include "bg_graph.h"
 
@@ -46,7 +46,7 @@ static bg_scope *scope_new(elab *m, bg_scope *parent, const char *inst, bg_subsy
 }
 
 static const char *symkind_text(bg_sym_kind k) {
-  static const char *t[] = {"parameter", "input", "output", "node", "bond", "instance"};
+  static const char *t[] = {"parameter", "input", "output", "node", "bond", "instance", "signal"};
   return t[k];
 }
 
@@ -87,14 +87,14 @@ static int declare(elab *m, bg_scope *s, const char *name, bg_sym_kind kind, int
   return 0;
 }
 
-/* Look a (possibly dotted) name up.  climb: parameters and inputs may be found in enclosing
+/* Look a (possibly dotted) name up.  climb: parameters, inputs and signals may be found in enclosing
 ** scopes.  Returns 0 and *out, or -1. */
 int bg_graph_lookup(bg_scope *s, const char *name, bg_sym **out, int climb) {
   const char *dot = strchr(name, '.');
   if (!dot) {
     for (bg_scope *c = s; c; c = c->parent) {
       bg_sym *y = local(c, name, strlen(name));
-      if (y && (c == s || y->kind == BG_SYM_PARAM || y->kind == BG_SYM_INPUT)) {
+      if (y && (c == s || y->kind == BG_SYM_PARAM || y->kind == BG_SYM_INPUT || y->kind == BG_SYM_SIGNAL)) {
         *out = y;
         return 0;
       }
@@ -130,7 +130,7 @@ static int add_node(elab *m, bg_scope *s, bg_stmt *st) {
   n->loc = st->name_loc;
   n->scope = s;
   n->law = st->law;
-  if (bg_ekind_ports(st->ekind) == -2) n->matrix = st->matrix;
+  if (bg_ekind_ports(st->ekind) == -2 && st->law != 'E') n->matrix = st->matrix;
   else n->law_ax = st->expr;
   n->state0 = -1;
   int ports = bg_ekind_ports(st->ekind);
@@ -246,8 +246,22 @@ static int decl_output(elab *m, bg_scope *s, const bg_stmt *t) {
   return rc ? rc : declare(m, s, t->name, BG_SYM_OUTPUT, m->g->noutputs - 1, NULL, &t->name_loc);
 }
 
-/* Pass 1: the scope's parameters, inputs, outputs and nodes; every argument of the `use` must
-** name one of its parameters. */
+/* signal := 'signal' NAME '=' expr: a named expression, converted in this scope once. */
+static int decl_signal(elab *m, bg_scope *s, const bg_stmt *t) {
+  if (strchr(t->name, '.')) return bg_err_set(m->err, BG_ENAME, &t->name_loc, "signal name '%s' cannot contain '.'", t->name);
+  if (bg_mem_grow((void **)&m->g->signals, &m->g->capsignals, m->g->nsignals + 1, sizeof *m->g->signals)) return oom(m);
+  bg_signal *y = &m->g->signals[m->g->nsignals];
+  y->name = flat_name(m, s, t->name);
+  if (!y->name) return oom(m);
+  y->ax = t->expr;
+  y->scope = s;
+  y->loc = t->name_loc;
+  m->g->nsignals++;
+  return declare(m, s, t->name, BG_SYM_SIGNAL, m->g->nsignals - 1, NULL, &t->name_loc);
+}
+
+/* Pass 1: the scope's parameters, inputs, outputs, signals and nodes; every argument of the
+** `use` must name one of its parameters. */
 static int declarations(elab *m, bg_scope *s, bg_stmt *st, int n, const bg_stmt *use, bg_scope *use_scope) {
   int rc = 0;
   for (int i = 0; i < n && !rc; i++) {
@@ -256,6 +270,7 @@ static int declarations(elab *m, bg_scope *s, bg_stmt *st, int n, const bg_stmt 
       case BG_ST_PARAM: rc = decl_param(m, s, t, use, use_scope); break;
       case BG_ST_INPUT: rc = decl_input(m, s, t); break;
       case BG_ST_OUTPUT: rc = decl_output(m, s, t); break;
+      case BG_ST_SIGNAL: rc = decl_signal(m, s, t); break;
       case BG_ST_ELEM: rc = add_node(m, s, t); break;
       default: break;
     }
@@ -437,7 +452,7 @@ static int reserve(elab *m, bg_scope *top, const bg_stmt *st, int n) {
       case BG_ST_ELEM: ne++; nsym++; break;
       case BG_ST_BOND: nb += st[i].n > 1 ? st[i].n - 1 : 0; nsym += st[i].label != NULL; break;
       case BG_ST_PARAM: np++; nsym++; break;
-      case BG_ST_INPUT: case BG_ST_OUTPUT: case BG_ST_USE: nsym++; break;
+      case BG_ST_INPUT: case BG_ST_OUTPUT: case BG_ST_USE: case BG_ST_SIGNAL: nsym++; break;
       default: break;
     }
   }
@@ -493,6 +508,7 @@ void bg_graph_free(bg_graph *g) {
   for (int i = 0; i < g->ninputs; i++) bg_free(g->inputs[i].breaks);
   bg_free(g->inputs);
   bg_free(g->outputs);
+  bg_free(g->signals);
   for (int i = 0; i < g->nproblems; i++) bg_free(g->problems[i].text);
   bg_free(g->problems);
   bg_free(g->xname);

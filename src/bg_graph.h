@@ -20,7 +20,9 @@
 
 typedef struct bg_scope bg_scope;
 
-typedef enum { BG_SYM_PARAM, BG_SYM_INPUT, BG_SYM_OUTPUT, BG_SYM_NODE, BG_SYM_BOND, BG_SYM_SCOPE } bg_sym_kind;
+typedef enum {
+  BG_SYM_PARAM, BG_SYM_INPUT, BG_SYM_OUTPUT, BG_SYM_NODE, BG_SYM_BOND, BG_SYM_SCOPE, BG_SYM_SIGNAL
+} bg_sym_kind;
 
 typedef struct {
   char *name;           /* local name */
@@ -81,6 +83,15 @@ typedef struct bg_init {  /* one state's init statement */
   bg_ax *ax;
   bg_scope *scope;
 } bg_init;
+
+/* A named expression of the graph's signals, states, inputs, parameters and t (`signal`),
+** resolved in its own scope; bg_eqn converts it once. */
+typedef struct {
+  char *name;
+  bg_ax *ax;
+  bg_scope *scope;
+  bg_loc loc;
+} bg_signal;
 
 /* A node of the flat graph.  Its bonds (per port for elements and fields, attached bonds for
 ** junctions) are kept in small[] while they fit, else in a block of their own (port_bond,
@@ -148,6 +159,7 @@ typedef struct {
   bg_param *params; int nparams, capparams;
   bg_input *inputs; int ninputs, capinputs;
   bg_output *outputs; int noutputs, capoutputs;
+  bg_signal *signals; int nsignals, capsignals;
   bg_problem *problems; int nproblems, capproblems;   /* found by causality */
   int causal_done;           /* every bond has its causal side */
   /* states, numbered by causality */
@@ -162,8 +174,8 @@ typedef struct {
 int bg_graph_build(bg_graph *g, bg_stmt *st, int n, const bg_subsys_table *subs, bg_units_ref *units,
                    bg_err *err);
 void bg_graph_free(bg_graph *g);
-/* Look a (possibly dotted) name up in scope s.  climb: parameters and inputs may be found in
-** enclosing scopes.  0 and *out, or -1. */
+/* Look a (possibly dotted) name up in scope s.  climb: parameters, inputs and signals may be
+** found in enclosing scopes.  0 and *out, or -1. */
 int bg_graph_lookup(bg_scope *s, const char *name, bg_sym **out, int climb);
 
 #endif

@@ -24,6 +24,11 @@ static const unsigned char cclass[256] = {
 #define IS_NAME0(c) (cclass[(unsigned char)(c)] & C_ALPHA)
 #define IS_NAME(c) (cclass[(unsigned char)(c)] != 0)
 #define IS_DIGIT(c) (cclass[(unsigned char)(c)] & C_DIGIT)
+/* A line ends at LF, at CR LF (the CR is skipped as a blank) and at a lone CR (old Mac files). */
+#define IS_EOL(c) ((c) == '\n' || (c) == '\r')
+
+/* Bytes of the line end at p: 2 for CR LF, else 1. */
+static int eol_len(const char *p) { return p[0] == '\r' && p[1] == '\n' ? 2 : 1; }
 
 void bg_lex_init(bg_lexer *lx, const char *file, const char *text) {
   memset(lx, 0, sizeof *lx);
@@ -35,6 +40,7 @@ void bg_lex_init(bg_lexer *lx, const char *file, const char *text) {
 }
 
 static void set_tok(bg_lexer *lx, bg_tok_kind k, const char *start, int len) {
+  lx->tok.why = NULL;
   lx->tok.kind = k;
   lx->tok.start = start;
   lx->tok.len = len;
@@ -46,19 +52,19 @@ static void set_tok(bg_lexer *lx, bg_tok_kind k, const char *start, int len) {
 void bg_lex_next(bg_lexer *lx) {
   const char *p = lx->p;
   for (;;) {
-    while (*p == ' ' || *p == '\t' || *p == '\r') p++;
+    while (*p == ' ' || *p == '\t' || (*p == '\r' && p[1] == '\n')) p++;
     if (*p == '#') {
-      while (*p && *p != '\n') p++;
+      while (*p && !IS_EOL(*p)) p++;
       continue;
     }
-    if (*p == '\\' && p[1] == '\n') {   /* explicit line continuation */
-      p += 2;
+    if (*p == '\\' && IS_EOL(p[1])) {   /* explicit line continuation */
+      p += 1 + eol_len(p + 1);
       lx->line++;
       lx->line_start = p;
       continue;
     }
-    if (*p == '\n' && lx->paren > 0) {
-      p++;
+    if (IS_EOL(*p) && lx->paren > 0) {
+      p += eol_len(p);
       lx->line++;
       lx->line_start = p;
       continue;
@@ -71,9 +77,9 @@ void bg_lex_next(bg_lexer *lx) {
     lx->p = p;
     return;
   }
-  if (*p == '\n') {
+  if (IS_EOL(*p)) {
     set_tok(lx, TK_NEWLINE, s, 1);
-    lx->p = p + 1;
+    lx->p = p + eol_len(p);
     lx->line++;
     lx->line_start = lx->p;
     return;
@@ -85,13 +91,23 @@ void bg_lex_next(bg_lexer *lx) {
     return;
   }
   if (IS_DIGIT(*p) || (*p == '.' && IS_DIGIT(p[1]))) {
+    /* number := DIGITS ['.' [DIGITS]] [EXP] | '.' DIGITS [EXP],  EXP := ('e' | 'E') ['+' | '-'] DIGITS:
+    ** decimal only; strtod, which also reads hexadecimal, must end where the decimal form ends */
+    const char *q = p;
+    while (IS_DIGIT(*q)) q++;
+    if (*q == '.')
+      for (q++; IS_DIGIT(*q); q++) {}
+    if ((*q == 'e' || *q == 'E') && (IS_DIGIT(q[1]) || ((q[1] == '+' || q[1] == '-') && IS_DIGIT(q[2]))))
+      for (q += 2; IS_DIGIT(*q); q++) {}
     char *end;
     double v = strtod(p, &end);
     /* a number followed directly by letters (other than a unit after a space) is malformed */
-    if (IS_NAME0(*end)) {
-      while (IS_NAME(*end) || *end == '.') end++;
-      set_tok(lx, TK_ERROR, s, (int)(end - s));
-      lx->p = end;
+    if (IS_NAME0(*q) || end != q) {
+      while (IS_NAME(*q) || *q == '.') q++;
+      set_tok(lx, TK_ERROR, s, (int)(q - s));
+      if (p[0] == '0' && (p[1] == 'x' || p[1] == 'X'))
+        lx->tok.why = "numbers are decimal (hexadecimal is not part of the language): write it in decimal";
+      lx->p = q;
       return;
     }
     set_tok(lx, TK_NUMBER, s, (int)(end - s));
@@ -101,7 +117,7 @@ void bg_lex_next(bg_lexer *lx) {
   }
   if (*p == '"') {
     p++;
-    while (*p && *p != '"' && *p != '\n') p++;
+    while (*p && *p != '"' && !IS_EOL(*p)) p++;
     if (*p != '"') {
       set_tok(lx, TK_ERROR, s, (int)(p - s));
       lx->p = p;
@@ -140,7 +156,7 @@ const char *bg_lex_rest_of_line(bg_lexer *lx, size_t *len) {
   if (lx->tok.kind == TK_NEWLINE || lx->tok.kind == TK_EOF) return s;
   if (lx->tok.kind == TK_STRING) s--;   /* keep the quote for error messages */
   const char *e = s;
-  while (*e && *e != '\n' && *e != '#') e++;
+  while (*e && !IS_EOL(*e) && *e != '#') e++;
   const char *t = e;
   while (t > s && (t[-1] == ' ' || t[-1] == '\t' || t[-1] == '\r')) t--;
   *len = (size_t)(t - s);

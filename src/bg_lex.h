@@ -3,8 +3,8 @@
 **
 ** Tokens carry their source position (1-based line and column).  Newlines are tokens, except
 ** inside parentheses, so a statement continues while a '(' is open; inside '[' they separate
-** matrix rows.  '#' comments run to the end of the line.  Names may contain dots
-** (rear.arm_l.W, T.1).
+** matrix rows.  A line ends at LF, CR LF or a lone CR.  '#' comments run to the end of the
+** line.  Names may contain dots (rear.arm_l.W, T.1).  Numbers are decimal.
 */
 #ifndef BG_LEX_H
 #define BG_LEX_H
@@ -21,6 +21,7 @@ typedef struct {
   int len;
   double num;
   int op;              /* TK_OP: the character, or 'l' for <=, 'g' for >= */
+  const char *why;     /* TK_ERROR: what is wrong with it, or NULL */
   bg_loc loc;
 } bg_token;
 

@@ -130,22 +130,55 @@ static int field_values_check(const bg_graph *g, const bg_dag *d, int node, cons
   return 0;
 }
 
+static int keep(bg_param_checks *c, int node, bg_ex *K, bg_ex e, bg_err *err) {
+  if (bg_mem_grow((void **)&c->v, &c->cap, c->n + 1, sizeof *c->v)) {
+    bg_free(K);
+    return bg_err_oom(err);
+  }
+  c->v[c->n].node = node;
+  c->v[c->n].K = K;
+  c->v[c->n++].e = e;
+  return 0;
+}
+
 int bg_param_check_field(bg_param_checks *c, const bg_graph *g, const bg_dag *d, int node, bg_ex *K,
                          const double *p, bg_err *err) {
   int rc = field_values_check(g, d, node, K, p, err);
-  if (!rc && bg_mem_grow((void **)&c->v, &c->cap, c->n + 1, sizeof *c->v)) rc = bg_err_oom(err);
   if (rc) {
     bg_free(K);
     return rc;
   }
-  c->v[c->n].node = node;
-  c->v[c->n++].K = K;
-  return 0;
+  return keep(c, node, K, BG_EX_NONE, err);
+}
+
+/* A linear inertia stores p^2 / (2 m), a compliance k q^2 / 2 = q^2 / (2 c): with a negative
+** modulus the energy is negative and the system gains energy from nowhere (a negative mass
+** accelerates against its force).  Zero stiffness is a free integrator, and legal. */
+static int modulus_value_check(const bg_graph *g, const bg_dag *d, int node, bg_ex e, const double *p, bg_err *err) {
+  const bg_node_t *nd = &g->nodes[node];
+  double v = bg_dag_eval(d, e, 0, NULL, p, NULL, NULL);
+  if (!(v < 0)) return 0;
+  const bg_loc *at = &nd->loc;   /* the element, whatever form its law has */
+  if (nd->kind == BG_E_I)
+    return bg_err_set(err, BG_EVALUE, at, "inertia '%s' has a negative mass m = %.9g: its kinetic energy p^2/(2 m) would "
+                      "be negative; a mass is positive", nd->name, v);
+  if (nd->law == 'k')
+    return bg_err_set(err, BG_EVALUE, at, "compliance '%s' has a negative stiffness k = %.9g: its stored energy k q^2/2 "
+                      "would be negative (k = 0, a free integrator, is allowed)", nd->name, v);
+  return bg_err_set(err, BG_EVALUE, at, "compliance '%s' has a negative compliance c = %.9g: its stored energy q^2/(2 c) "
+                    "would be negative", nd->name, v);
+}
+
+int bg_param_check_modulus(bg_param_checks *c, const bg_graph *g, const bg_dag *d, int node, bg_ex e,
+                           const double *p, bg_err *err) {
+  int rc = modulus_value_check(g, d, node, e, p, err);
+  return rc ? rc : keep(c, node, NULL, e, err);
 }
 
 int bg_param_check_all(const bg_param_checks *c, const bg_graph *g, const bg_dag *d, const double *p, bg_err *err) {
   for (int k = 0; k < c->n; k++) {
-    int rc = field_values_check(g, d, c->v[k].node, c->v[k].K, p, err);
+    const bg_param_check *ck = &c->v[k];
+    int rc = ck->K ? field_values_check(g, d, ck->node, ck->K, p, err) : modulus_value_check(g, d, ck->node, ck->e, p, err);
     if (rc) return rc;
   }
   return 0;

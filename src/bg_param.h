@@ -5,7 +5,8 @@
 ** Values: every parameter's expression is evaluated in its scope, in dependency order (a
 ** program's override is kept), each time a parameter changes.  Checks: what must hold of the
 ** values for the equations to mean what they say (a C- or I-field's matrix symmetric when its
-** entries are parameters), tested when the model is compiled and again on every change.
+** entries are parameters, a linear storage element's modulus not negative), tested when the
+** model is compiled and again on every change.
 ** Derived parameters: a subexpression of parameters alone becomes a PARAM leaf past the model's
 ** own (nparams + k), computed once per change of the parameters instead of at every evaluation
 ** of a tape; a division by one becomes a product with its hoisted reciprocal.  The DAG keeps the
@@ -28,10 +29,12 @@ int bg_param_evaluate(bg_graph *g, bg_err *err);
 /* ---- checks ------------------------------------------------------------------------------ */
 
 /* A check on parameter values: the field at node whose matrix K[n*n] (row-major) has entries of
-** parameters alone that must be symmetric. */
+** parameters alone that must be symmetric, or (K NULL) the modulus e of a linear inertia or
+** compliance at node, which must not be negative. */
 typedef struct {
   int node;
   bg_ex *K;
+  bg_ex e;
 } bg_param_check;
 
 typedef struct {
@@ -43,6 +46,11 @@ typedef struct {
 ** values p, and keep the check: 0, BG_EMODEL at the entry that fails, or BG_ENOMEM. */
 int bg_param_check_field(bg_param_checks *c, const bg_graph *g, const bg_dag *d, int node, bg_ex *K,
                          const double *p, bg_err *err);
+/* Test the modulus e (parameters alone) of the linear I or C at node with the values p, and keep
+** the check: 0, BG_EVALUE at the element when it is negative (a mass, stiffness or compliance below
+** zero: negative stored energy; k = 0, a free integrator, is allowed), or BG_ENOMEM. */
+int bg_param_check_modulus(bg_param_checks *c, const bg_graph *g, const bg_dag *d, int node, bg_ex e,
+                           const double *p, bg_err *err);
 /* The message refusing field node's matrix: entry (j, i) is not the mirror of (i, j) for the
 ** reason why.  Returns BG_EMODEL. */
 int bg_param_field_error(const bg_graph *g, int node, int i, int j, const char *why, bg_err *err);

@@ -179,7 +179,8 @@ static bg_ax *primary(bg_parser *P) {
     if (expect_op(P, ')', "to close '('")) return NULL;
     return e;
   }
-  if (TOK.kind == TK_ERROR) perr(P, &loc, "malformed token %s", near(P, nb, sizeof nb));
+  if (TOK.kind == TK_ERROR && TOK.why) perr(P, &loc, "malformed number %s: %s", near(P, nb, sizeof nb), TOK.why);
+  else if (TOK.kind == TK_ERROR) perr(P, &loc, "malformed token %s", near(P, nb, sizeof nb));
   else perr(P, &loc, "expected an expression near %s", near(P, nb, sizeof nb));
   return NULL;
 }
@@ -361,7 +362,7 @@ void bg_parse_stmts_release(bg_stmt **s, int *n) {
   *n = 0;
 }
 
-/* valued := NAME '=' expr [UNIT...]      (param, input, output, init) */
+/* valued := NAME '=' expr [UNIT...]      (param, input, output; init and signal without a unit) */
 static int stmt_valued(bg_parser *P, bg_stmt *s, int with_unit) {
   if (need_name(P, "a name", &s->name, &s->name_loc)) return P->status;
   if (expect_op(P, '=', "after the name")) return P->status;
@@ -443,16 +444,44 @@ static const char *law_keys(bg_ekind k) {
   switch (k) {
     case BG_E_SE: case BG_E_MSE: return "e";
     case BG_E_SF: case BG_E_MSF: return "f";
-    case BG_E_I: return "mf";
-    case BG_E_C: return "kce";
+    case BG_E_I: return "mfE";
+    case BG_E_C: return "kceE";
     case BG_E_R: return "re";
     case BG_E_TF: case BG_E_MTF: return "m";
     case BG_E_GY: case BG_E_MGY: return "r";
-    case BG_E_CF: return "K";
+    case BG_E_CF: return "KE";
     case BG_E_IF: return "M";
     case BG_E_RF: return "R";
     default: return "";
   }
+}
+
+/* The highest k of the names q.k in expression a (0 if none); -1 for a k out of range. */
+static int highest_port(const bg_ax *a) {
+  if (a->kind == AX_NAME) {
+    const char *n = a->name;
+    if (n[0] != 'q' || n[1] != '.' || n[2] < '1' || n[2] > '9' || strspn(n + 2, "0123456789") != strlen(n + 2)) return 0;
+    if (strlen(n + 2) > 6) return -1;
+    return atoi(n + 2);
+  }
+  int k = 0;
+  for (int i = 0; i < a->nargs; i++) {
+    int ki = highest_port(a->args[i]);   /* the parser bounds the depth of a tree */
+    if (ki < 0) return -1;
+    if (ki > k) k = ki;
+  }
+  return k;
+}
+
+/* A C-field given by its energy has as many ports as the highest q.k its energy names. */
+static int field_ports(bg_parser *P, bg_stmt *s, const bg_loc *law_loc) {
+  int n = highest_port(s->expr);
+  if (n < 0 || n > 100000) return perr(P, law_loc, "C-field '%s': a port number above 100 000 in its energy", s->name);
+  if (n == 0)
+    return perr(P, law_loc, "C-field '%s': its energy E names no port displacement; write it in q.1, q.2, ... "
+                "(one per port)", s->name);
+  s->n = n;
+  return 0;
 }
 
 /* element := KIND NAME [LAWKEY '=' (expr | matrix)] */
@@ -493,6 +522,7 @@ static int stmt_element(bg_parser *P, bg_stmt *s, int kind) {
   } else {
     s->expr = expr(P);
     if (!s->expr) return P->status;
+    if (s->ekind == BG_E_CF && field_ports(P, s, &law_loc)) return P->status;
   }
   return end_of_stmt(P);
 }
@@ -686,7 +716,7 @@ static int word_is(bg_parser *P, const char *w) {
          w[TOK.len] == 0;
 }
 
-/* statement := param | input | output | init | element | bond | use | port | import
+/* statement := param | input | output | init | signal | element | bond | use | port | import
 **            | subsystem | 'model' NAME */
 static int statement(bg_parser *P, stmt_vec *sv, int in_sub) {
   char nb[64];
@@ -709,7 +739,8 @@ static int statement(bg_parser *P, stmt_vec *sv, int in_sub) {
     return end_of_stmt(P);
   }
   struct { const char *w; bg_st_kind k; int unit; } valued[] = {
-    {"param", BG_ST_PARAM, 1}, {"input", BG_ST_INPUT, 1}, {"output", BG_ST_OUTPUT, 1}, {"init", BG_ST_INIT, 0}};
+    {"param", BG_ST_PARAM, 1}, {"input", BG_ST_INPUT, 1}, {"output", BG_ST_OUTPUT, 1}, {"init", BG_ST_INIT, 0},
+    {"signal", BG_ST_SIGNAL, 0}};
   for (size_t i = 0; i < sizeof valued / sizeof valued[0]; i++) {
     if (word_is(P, valued[i].w)) {
       bg_stmt *s = push_stmt(P, sv);
@@ -768,7 +799,7 @@ int bg_parse(const char *name, const char *text, bg_subsys_table *subs, bg_stmt 
   /* a statement takes at least one line: reserve once instead of doubling a large array */
   stmt_vec sv = {0};
   int lines = 1;
-  for (const char *c = text; (c = strchr(c, '\n')) != NULL; c++) lines++;
+  for (const char *c = text; (c = strpbrk(c, "\r\n")) != NULL; c++) lines += c[0] == '\n' || c[1] != '\n';
   if (vec_reserve(&sv, lines)) return poom(P);
   P->ar = &sv.arena;
   while (P->status == 0) {

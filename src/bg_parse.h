@@ -34,7 +34,7 @@ typedef struct bg_ax {
 
 typedef enum {
   BG_ST_PARAM, BG_ST_INPUT, BG_ST_OUTPUT, BG_ST_INIT, BG_ST_ELEM, BG_ST_BOND, BG_ST_PORT,
-  BG_ST_USE, BG_ST_IMPORT
+  BG_ST_USE, BG_ST_IMPORT, BG_ST_SIGNAL
 } bg_st_kind;
 
 /* Element kinds: name in the text, number of ports (-1: any, -2: matrix size), synopsis. */
@@ -83,11 +83,12 @@ typedef struct {
 typedef struct bg_stmt {
   unsigned char kind;  /* bg_st_kind */
   unsigned char ekind; /* element: bg_ekind */
-  char law;            /* element: 0 none, 'm','k','c','r','e','f','K','M','R' */
-  int n;               /* element: matrix size (rows = cols); bond: endpoints; use: arguments */
+  char law;            /* element: 0 none, 'm','k','c','r','e','f','K','M','R', 'E' (stored energy) */
+  int n;               /* element: matrix size (rows = cols), or a C-field's ports (E law);
+                       ** bond: endpoints; use: arguments */
   char *name;          /* declared name, port name, import file, use: instance; NULL for a bond */
   bg_loc name_loc;     /* bond: of its label */
-  bg_ax *expr;         /* param, input, output, init: value; element: law (NULL for a matrix) */
+  bg_ax *expr;         /* param, input, output, init, signal: value; element: law (NULL for a matrix) */
   union {
     struct {           /* param, input, output */
       char *unit;      /* "" when absent */

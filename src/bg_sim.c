@@ -171,6 +171,11 @@ int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, double *x
   if (rc) return rc;
   if (!(t_end >= t0) || !isfinite(t0) || !isfinite(t_end))
     return bg_err_set(&m->err, BG_EARG, NULL, "the end time must not be before the start time, and both must be finite");
+  if (opts && (opts->max_order < 0 || opts->max_order > 5))
+    return bg_err_set(&m->err, BG_EARG, NULL, "max_order must be 1 to 5 (the largest BDF order), or 0 for the default 5; "
+                      "got %d", opts->max_order);
+  if (opts && opts->stab_lim_det != 0 && opts->stab_lim_det != 1)
+    return bg_err_set(&m->err, BG_EARG, NULL, "stab_lim_det must be 0 (off) or 1 (on); got %d", opts->stab_lim_det);
   if (m->g.nx == 0 && !energy) return sim_outputs_only(m, t0, t_end, dt_out, fn, ud);
   if ((rc = bg_model_jac(m, &m->jac, m->sys.xdot, m->g.nx, BG_OP_STATE, m->g.nx))) return rc;
   if (energy && (rc = bg_model_power_tape(m))) return rc;
@@ -202,6 +207,8 @@ int bg_model_simulate(bg_model *m, const bg_sim_opts *opts, double t0, double *x
     so.rtol = opts->rtol;
     so.atol = opts->atol;
     so.max_steps = opts->max_steps;
+    so.max_order = opts->max_order;
+    so.stab_lim_det = opts->stab_lim_det;
   }
   char err[600];
   err[0] = 0;

@@ -357,7 +357,8 @@ static int integrator_create(const bg_ode *ode, const bg_solver_opts *opts, bg_i
        (!ode->jac || CVodeSetJacFn(it->cv, cv_jac) == CV_SUCCESS) &&
        CVodeSetMaxNumSteps(it->cv, it->opts.max_steps) == CV_SUCCESS &&
        CVodeSetMaxStep(it->cv, it->opts.h_max) == CV_SUCCESS &&
-       CVodeSetMaxOrd(it->cv, it->opts.max_order) == CV_SUCCESS;
+       CVodeSetMaxOrd(it->cv, it->opts.max_order) == CV_SUCCESS &&
+       (!it->opts.stab_lim_det || CVodeSetStabLimDet(it->cv, SUNTRUE) == CV_SUCCESS);
   if (!ok) {
     bg_strf(err, errlen, "cannot set up the integrator: %s",
             it->cvmsg[0] ? it->cvmsg : "invalid solver options");
@@ -392,12 +393,14 @@ static void fill_stats(const bg_integrator *it, int started, bg_solver_stats *s)
   CVodeGetNumLinSolvSetups(it->cv, &s->lin_setups);
   CVodeGetNumErrTestFails(it->cv, &s->err_test_fails);
   CVodeGetNumNonlinSolvIters(it->cv, &s->nonlin_iters);
+  if (it->opts.stab_lim_det) CVodeGetNumStabLimOrderReds(it->cv, &s->stab_order_reds);
   s->steps += it->acc.steps;
   s->rhs_evals += it->acc.rhs_evals;
   s->jac_evals += it->acc.jac_evals;
   s->lin_setups += it->acc.lin_setups;
   s->err_test_fails += it->acc.err_test_fails;
   s->nonlin_iters += it->acc.nonlin_iters;
+  s->stab_order_reds += it->acc.stab_order_reds;
 }
 
 /* The one-line report of a failed CVode call. */

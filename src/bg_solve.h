@@ -35,10 +35,12 @@ typedef struct {
                          ** kink: the integration stops at each one inside a run and restarts
                          ** after it, so no step crosses it; copied by the integrator */
   int nbreaks;
+  int stab_lim_det;   /* nonzero: CVODE's stability-limit detection (CVodeSetStabLimDet) */
 } bg_solver_opts;
 
 typedef struct {
   long steps, rhs_evals, jac_evals, lin_setups, err_test_fails, nonlin_iters;
+  long stab_order_reds;   /* order reductions by stability-limit detection (opts.stab_lim_det) */
 } bg_solver_stats;
 
 /* Called at t0 and at each output time t0 + k*dt_out (and at t_end); nonzero stops the run

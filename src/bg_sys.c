@@ -128,6 +128,10 @@ static int stored_energy(bg_eqb *E, int n, bg_ex *stored) {
       return 1;
     }
     bg_ex p = bg_dag_leaf(d, BG_OP_STATE, nd->state0);
+    if (nd->law == 'E') {
+      *stored = bg_dag_add(d, *stored, bg_eqn_energy(E, n));
+      return 1;
+    }
     if (nd->law != 'm') return 0;
     *stored = bg_dag_add(d, *stored, bg_dag_div(d, bg_dag_mul(d, p, p), bg_dag_mul(d, bg_dag_const(d, 2), bg_eqn_law(E, n, 0, BG_EX_NONE))));
     return 1;
@@ -144,7 +148,12 @@ static int stored_energy(bg_eqb *E, int n, bg_ex *stored) {
     bg_ex qq = bg_dag_mul(d, bg_dag_const(d, 0.5), bg_dag_mul(d, q, q));
     if (nd->law == 'k') *stored = bg_dag_add(d, *stored, bg_dag_mul(d, qq, bg_eqn_law(E, n, 0, BG_EX_NONE)));
     else if (nd->law == 'c') *stored = bg_dag_add(d, *stored, bg_dag_div(d, qq, bg_eqn_law(E, n, 0, BG_EX_NONE)));
+    else if (nd->law == 'E') *stored = bg_dag_add(d, *stored, bg_eqn_energy(E, n));
     else return 0;
+    return 1;
+  }
+  if (nd->law == 'E') {   /* a C-field given by its energy */
+    *stored = bg_dag_add(d, *stored, bg_eqn_energy(E, n));
     return 1;
   }
   /* fields: 1/2 x^T K x = 1/2 sum_k x_k e_k (C-field), 1/2 sum_k p_k f_k (I-field) */

@@ -129,6 +129,39 @@ static const diag_case cases[] = {
      "bond f1 -> c.1\nbond f2 -> c.2\ninit c.3 = 1\n", BG_EMODEL, {{6, 6}}, "'c.3'"},
     {"init of a numbered state of a one-port", "1 j\nI mass m = 1\nbond j -> mass\ninit mass.1 = 1\n", BG_EMODEL,
      {{4, 6}}, "'mass.1'"},
+    /* numbers are decimal: what strtod also reads (hexadecimal, hexadecimal floats) is refused */
+    {"hexadecimal number", "param a = 0x10\n", BG_ESYNTAX, {{1, 11}}, "'0x10': numbers are decimal"},
+    {"hexadecimal float", "param a = 2*0X1p4\n", BG_ESYNTAX, {{1, 13}}, "'0X1p4': numbers are decimal"},
+    /* a linear storage element's modulus must not be negative (negative stored energy): refused at
+    ** the element, naming it */
+    {"negative mass", "SE s e = 1\nI mass m = -2\n1 j\nbond s -> j\nbond j -> mass\n", BG_EVALUE, {{2, 3}},
+     "inertia 'mass' has a negative mass"},
+    {"negative stiffness by its parameter", "param k = -5\nSF s f = 1\nC spring k = 2*k\n1 j\nbond s -> j\n"
+     "bond j -> spring\n", BG_EVALUE, {{3, 3}}, "compliance 'spring' has a negative stiffness k = -10"},
+    {"negative compliance", "SE s e = 1\nC cap c = -1e-3\n0 j\nbond s -> j\nbond j -> cap\n", BG_EVALUE, {{2, 3}},
+     "compliance 'cap' has a negative compliance"},
+    /* signals */
+    {"signal defined in terms of itself", "signal a = b2 + 1\nsignal b2 = 2*a\nSE s e = a\nR r r = 1\nbond s -> r\n",
+     BG_EMODEL, {{1, 8}}, "signal 'a' is defined in terms of itself"},
+    {"signal in an input's default", "signal a = 2\ninput u = a\nSE s e = u\nR r r = 1\nbond s -> r\n", BG_ENAME,
+     {{2, 11}}, "'a' cannot be used in input 'u'"},
+    {"signal in a parameter", "signal a = 2\nparam p = a\nSE s e = 1\nR r r = p\nbond s -> r\n", BG_ENAME, {{2, 11}},
+     "'a' is not a parameter"},
+    {"signal in an initial value", "signal a = 2\nSE s e = 1\nI mass m = 1\n1 j\nbond s -> j\nbond j -> mass\n"
+     "init mass = a\n", BG_ENAME, {{7, 13}}, "'a' cannot be used in the initial value of 'mass'"},
+    {"dotted signal name", "signal a.b = 2\nSE s e = 1\nR r r = 1\nbond s -> r\n", BG_ENAME, {{1, 8}},
+     "cannot contain '.'"},
+    /* a stored energy is a function of the element's own state and parameters alone */
+    {"energy depending on time", "SF s f = 1\nC c E = q^2*t\n1 j\nbond s -> j\nbond j -> c\n", BG_ENAME, {{2, 13}},
+     "'t' cannot be used in the energy of compliance 'c'"},
+    {"energy depending on an input", "input u = 1\nSF s f = 1\nC c E = u*q^2\n1 j\nbond s -> j\nbond j -> c\n",
+     BG_ENAME, {{3, 9}}, "'u' cannot be used in the energy"},
+    {"energy sensing the graph", "SF s f = 1\nC c E = flow(j)*q\n1 j\nbond s -> j\nbond j -> c\n", BG_ENAME,
+     {{2, 9}}, "flow() cannot be used in the energy"},
+    {"energy using a signal", "signal g = 2\nSE s e = 1\nI w E = g*p^2\n1 j\nbond s -> j\nbond j -> w\n", BG_ENAME,
+     {{3, 9}}, "'g' cannot be used in the energy of inertia 'w'"},
+    {"C-field energy naming no port", "SF s f = 1\nCF c E = q^2\n1 j\nbond s -> j\nbond j -> c\n", BG_ESYNTAX,
+     {{2, 6}}, "names no port displacement"},
 };
 
 #define NCASES (sizeof cases / sizeof cases[0])

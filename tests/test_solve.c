@@ -480,6 +480,37 @@ static void test_max_steps(void **state) {
   }
 }
 
+/* A slow mass (100 kg on 1e4 N/m) carrying, through a stiff and very lightly damped bushing
+** (1.26e7 N/m, 10 N s/m: 800 Hz, damping ratio 0.002), a small mass (0.5 kg) that a force
+** drives; x = (p_big, q_spring, p_small, q_bushing). */
+static int bushing_rhs(double t, const double *x, double *f, void *ud) {
+  (void)ud;
+  double v1 = x[0] / 100, v2 = x[2] / 0.5, e0 = 1.26e7 * x[3] + 10 * (v1 - v2);
+  f[0] = -1e4 * x[1] - 50 * v1 - e0;
+  f[1] = v1;
+  f[2] = sin(2 * PI * t) + 0.3 * sin(17 * t) + e0;
+  f[3] = v1 - v2;
+  return 0;
+}
+
+/* Stability-limit detection reaches CVODE: on the lightly damped bushing it lowers the order
+** (a count CVODE keeps), and the answer agrees with the run without it. */
+static void test_stab_lim_det(void **state) {
+  bg_ode ode = {4, bushing_rhs, NULL, NULL, NULL};
+  double x[2][4] = {{0}};
+  bg_solver_stats st[2];
+  char err[256];
+  (void)state;
+  for (int k = 0; k < 2; k++) {
+    bg_solver_opts o = {1e-5, 1e-7, 0, 0, 0, NULL, 0, k};
+    assert_int_equal(bg_ode_simulate(&ode, &o, 0, x[k], 4, 0.01, NULL, NULL, &st[k], err, sizeof err), 0);
+  }
+  assert_int_equal(st[0].stab_order_reds, 0);
+  assert_true(st[1].stab_order_reds > 0);
+  /* the spring's deflection, 2e-5 m, to a few atol (1e-7) */
+  assert_close(x[1][1], x[0][1], 1e-6, "deflection with and without stability-limit detection");
+}
+
 static void test_oom_simulate(void **state) {
   bg_ode ode = {2, damped_rhs, damped_jac, NULL, NULL};
   char err[256];
@@ -797,6 +828,7 @@ int main(void) {
       cmocka_unit_test(test_nan_rhs),
       cmocka_unit_test(test_bad_args),
       cmocka_unit_test(test_max_steps),
+      cmocka_unit_test(test_stab_lim_det),
       cmocka_unit_test(test_oom_simulate),
       cmocka_unit_test(test_equilibrium_nonlinear),
       cmocka_unit_test(test_equilibrium_singular),
