@@ -263,10 +263,10 @@ static bg_ex intern(bg_dag *d, bg_op op, bg_ex a, bg_ex b, bg_ex c, double value
   if (d->failed) return BG_EX_NONE;
   uint32_t h = hash_key(op, a, b, c, value, index);
   node_key k = {d, op, a, b, c, dbits(value), index};
-  int found = bg_map_find(&d->index, h, same, &k);
+  int slot, found = bg_map_lookup(&d->index, h, same, &k, &slot);
   if (found >= 0) return found;
   if (d->n >= d->cap && grow_nodes(d) != 0) return fail(d);
-  if (bg_map_add(&d->index, h, d->n)) return fail(d);
+  if (bg_map_insert(&d->index, slot, h, d->n)) return fail(d);
   int id = d->n++;
   bg_node *n = &d->nodes[id];
   n->op = op;

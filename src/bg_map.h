@@ -16,7 +16,7 @@
 
 typedef struct {
   uint32_t hash;
-  int32_t val;          /* < 0: empty */
+  int32_t v1;           /* value + 1; 0: empty (so a table is calloc'd, not filled) */
 } bg_map_slot;
 
 typedef struct {
@@ -33,20 +33,43 @@ static inline int bg_map_find(const bg_map *m, uint32_t h, bg_map_eq eq, const v
   uint32_t mask = (uint32_t)m->cap - 1;
   for (uint32_t i = h & mask;; i = (i + 1) & mask) {
     const bg_map_slot *s = &m->slot[i];
-    if (s->val < 0) return -1;
-    if (s->hash == h && eq(ctx, s->val)) return s->val;
+    if (!s->v1) return -1;
+    if (s->hash == h && eq(ctx, s->v1 - 1)) return s->v1 - 1;
+  }
+}
+
+/* As bg_map_find, and when the key is absent *slot receives the empty slot where it belongs,
+** for bg_map_insert (-1 when the map has no table yet). */
+static inline int bg_map_lookup(const bg_map *m, uint32_t h, bg_map_eq eq, const void *ctx, int *slot) {
+  *slot = -1;
+  if (!m->cap) return -1;
+  uint32_t mask = (uint32_t)m->cap - 1;
+  for (uint32_t i = h & mask;; i = (i + 1) & mask) {
+    const bg_map_slot *s = &m->slot[i];
+    if (!s->v1) {
+      *slot = (int)i;
+      return -1;
+    }
+    if (s->hash == h && eq(ctx, s->v1 - 1)) return s->v1 - 1;
   }
 }
 
 /* Store val (>= 0) under hash h; the caller has checked that its key is not there yet.
 ** 0, or -1 when out of memory (the map is unchanged). */
 int bg_map_add(bg_map *m, uint32_t h, int val);
+/* The same at the slot bg_map_lookup gave for this hash, with nothing added since (a table that
+** must grow is rehashed and probed again). */
+int bg_map_insert(bg_map *m, int slot, uint32_t h, int val);
 /* Room for n entries in all without growing: 0, or -1 when out of memory. */
 int bg_map_reserve(bg_map *m, int n);
 void bg_map_free(bg_map *m);   /* leaves an empty map */
 
 /* FNV-1a of the first len bytes of s: the hash of names. */
-uint32_t bg_hash_str(const char *s, size_t len);
+static inline uint32_t bg_hash_str(const char *s, size_t len) {
+  uint32_t h = 2166136261u;
+  for (size_t i = 0; i < len; i++) h = (h ^ (unsigned char)s[i]) * 16777619u;
+  return h;
+}
 /* A multiplicative hash of an int (Knuth's): the hash of node ids. */
 static inline uint32_t bg_hash_int(int v) { return (uint32_t)v * 2654435761u; }
 

@@ -7,7 +7,10 @@
 ** upward from its start and strings (no alignment) downward from its end, so names packed
 ** between objects waste no padding.  Each new block is at least as large as all before it
 ** together (so an arena of n bytes has O(log n) blocks); a request larger than a quarter of the
-** block size gets a block of its own.
+** block size gets a block of its own.  The first block is small (8 KiB): a small model's two
+** arenas then stay well below the C library's trim threshold, so compiling one model after
+** another reuses the same heap instead of returning it to the kernel and faulting it in again
+** each time (docs/performance.md).
 */
 #include "bg_mem.h"
 
@@ -71,7 +74,7 @@ int bg_mem_grow(void **arr, int *cap, int need, size_t elem) {
 
 /* ---- arena ---------------------------------------------------------------------------------- */
 
-#define ARENA_BLOCK ((size_t)64 * 1024)
+#define ARENA_BLOCK ((size_t)8 * 1024)   /* the first block; later ones double the arena */
 
 struct bg_arena {
   struct bg_arena *prev;
