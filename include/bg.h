@@ -126,7 +126,9 @@ BG_API int bg_model_input_jacobian(bg_model *m, double t, const double *x, doubl
 /* Output Jacobians: C (ny x n) and D (ny x nu). */
 BG_API int bg_model_output_jacobian(bg_model *m, double t, const double *x, double *C, double *D);
 /* Energy bookkeeping at (t, x): stored energy, power dissipated in R elements and fields, and
-** net power delivered by sources.  d(stored)/dt = p_source - p_dissipated holds exactly. */
+** net power delivered by sources.  d(stored)/dt = p_source - p_dissipated holds exactly.  The
+** stored energy is exact for linear laws and energy-form laws (C E = ..., I E = ..., CF E = ...),
+** NaN when some storage element has a force or momentum law (e = ..., f = ...). */
 BG_API int bg_model_energy(bg_model *m, double t, const double *x, double *stored,
                            double *p_dissipated, double *p_source);
 /* Diagonal of the Hessian of the stored energy, d2E/dx_i^2 at x = 0 (1/m for an inertia, k for
