@@ -562,14 +562,13 @@ static bg_ex diff_rule(bg_dag *d, bg_ex e, bg_ex da, bg_ex db, bg_ex dc) {
   }
 }
 
-bg_ex bg_dag_diff(bg_dag *d, bg_ex e, bg_op leaf_op, int leaf_index) {
-  if (!d || e == BG_EX_NONE || d->failed) return BG_EX_NONE;
-  if (!valid(d, e) || !is_leaf_op(leaf_op)) return fail(d);
-  if (leaf_op == BG_OP_TIME) leaf_index = 0;
-  unsigned char bit = (unsigned char)(1u << leaf_op);
-  bg_ex zero = kc(d, 0.0), one = kc(d, 1.0);
-  if (zero < 0 || one < 0) return BG_EX_NONE;
-  if (!(d->mask[e] & bit)) return zero;
+/* The post-order walk behind diff and subst: every node below e that depends on a leaf of kind
+** bit, each once, operands first; visit(d, id, ctx) gives the node's result from its operands'
+** (in d->memo) and may add nodes to the DAG (so it reads node id by value).  Returns e's result,
+** or BG_EX_NONE when a visit fails. */
+typedef bg_ex (*walk_fn)(bg_dag *d, int id, void *ctx);
+
+static bg_ex walk(bg_dag *d, bg_ex e, unsigned char bit, walk_fn visit, void *ctx) {
   if (scratch_begin(d) != 0) return fail(d);
   unsigned gen = d->gen;
   int sp = 0;
@@ -577,23 +576,14 @@ bg_ex bg_dag_diff(bg_dag *d, bg_ex e, bg_op leaf_op, int leaf_index) {
   while (sp > 0) {
     int f = d->stack[sp - 1], id = f >> 2, k = f & 3;
     bg_node n = d->nodes[id];
-    int ar = op_arities[n.op];
-    if (k < ar) {
+    if (k < op_arities[n.op]) {
       d->stack[sp - 1] = f + 1;
       bg_ex ch = k == 0 ? n.a : k == 1 ? n.b : n.c;
       if ((d->mask[ch] & bit) && d->stamp[ch] != gen) d->stack[sp++] = FRAME(ch, 0);
       continue;
     }
-    bg_ex r;
-    if (ar == 0) {
-      r = (n.op == leaf_op && n.index == leaf_index) ? one : zero;
-    } else {
-      bg_ex dd[3] = {zero, zero, zero}, ops[3] = {n.a, n.b, n.c};
-      for (int i = 0; i < ar; i++)
-        if (d->mask[ops[i]] & bit) dd[i] = d->memo[ops[i]];
-      r = diff_rule(d, id, dd[0], dd[1], dd[2]);
-      if (r == BG_EX_NONE) return BG_EX_NONE;
-    }
+    bg_ex r = visit(d, id, ctx);
+    if (r == BG_EX_NONE) return BG_EX_NONE;
     d->memo[id] = r;
     d->stamp[id] = gen;
     sp--;
@@ -601,48 +591,67 @@ bg_ex bg_dag_diff(bg_dag *d, bg_ex e, bg_op leaf_op, int leaf_index) {
   return d->memo[e];
 }
 
+typedef struct {
+  bg_op leaf_op;
+  int leaf_index;
+  unsigned char bit;
+  bg_ex zero, one;
+} diff_ctx;
+
+static bg_ex diff_visit(bg_dag *d, int id, void *ud) {
+  const diff_ctx *c = ud;
+  bg_node n = d->nodes[id];
+  int ar = op_arities[n.op];
+  if (ar == 0) return (n.op == c->leaf_op && n.index == c->leaf_index) ? c->one : c->zero;
+  bg_ex dd[3] = {c->zero, c->zero, c->zero}, ops[3] = {n.a, n.b, n.c};
+  for (int i = 0; i < ar; i++)
+    if (d->mask[ops[i]] & c->bit) dd[i] = d->memo[ops[i]];
+  return diff_rule(d, id, dd[0], dd[1], dd[2]);
+}
+
+bg_ex bg_dag_diff(bg_dag *d, bg_ex e, bg_op leaf_op, int leaf_index) {
+  if (!d || e == BG_EX_NONE || d->failed) return BG_EX_NONE;
+  if (!valid(d, e) || !is_leaf_op(leaf_op)) return fail(d);
+  if (leaf_op == BG_OP_TIME) leaf_index = 0;
+  bg_ex zero = kc(d, 0.0), one = kc(d, 1.0);   /* in this order: node ids follow construction */
+  diff_ctx c = {leaf_op, leaf_index, (unsigned char)(1u << leaf_op), zero, one};
+  if (c.zero < 0 || c.one < 0) return BG_EX_NONE;
+  if (!(d->mask[e] & c.bit)) return c.zero;
+  return walk(d, e, c.bit, diff_visit, &c);
+}
+
 /* ---- substitution ---------------------------------------------------------------------- */
+
+typedef struct {
+  bg_op leaf_op;
+  int n;
+  const bg_ex *with;
+  unsigned char bit;
+} subst_ctx;
+
+static bg_ex subst_visit(bg_dag *d, int id, void *ud) {
+  const subst_ctx *c = ud;
+  bg_node nd = d->nodes[id];
+  int ar = op_arities[nd.op];
+  if (ar == 0) return nd.op == c->leaf_op && nd.index < c->n && c->with[nd.index] != BG_EX_NONE ? c->with[nd.index] : id;
+  bg_ex ops[3] = {nd.a, nd.b, nd.c}, rs[3] = {nd.a, nd.b, nd.c};
+  int changed = 0;
+  for (int i = 0; i < ar; i++)
+    if (d->mask[ops[i]] & c->bit) {
+      rs[i] = d->memo[ops[i]];
+      changed |= rs[i] != ops[i];
+    }
+  return changed ? bg_dag_op(d, nd.op, rs[0], rs[1], rs[2]) : id;
+}
 
 bg_ex bg_dag_subst(bg_dag *d, bg_ex e, bg_op leaf_op, int n, const bg_ex *with) {
   if (!d || e == BG_EX_NONE || d->failed) return BG_EX_NONE;
   if (!valid(d, e) || !is_leaf_op(leaf_op) || (n > 0 && !with)) return fail(d);
   for (int i = 0; i < n; i++)
     if (with[i] != BG_EX_NONE && !valid(d, with[i])) return fail(d);
-  unsigned char bit = (unsigned char)(1u << leaf_op);
-  if (!(d->mask[e] & bit)) return e;
-  if (scratch_begin(d) != 0) return fail(d);
-  unsigned gen = d->gen;
-  int sp = 0;
-  d->stack[sp++] = FRAME(e, 0);
-  while (sp > 0) {
-    int f = d->stack[sp - 1], id = f >> 2, k = f & 3;
-    bg_node nd = d->nodes[id];
-    int ar = op_arities[nd.op];
-    if (k < ar) {
-      d->stack[sp - 1] = f + 1;
-      bg_ex ch = k == 0 ? nd.a : k == 1 ? nd.b : nd.c;
-      if ((d->mask[ch] & bit) && d->stamp[ch] != gen) d->stack[sp++] = FRAME(ch, 0);
-      continue;
-    }
-    bg_ex r = id;
-    if (ar == 0) {
-      if (nd.op == leaf_op && nd.index < n && with[nd.index] != BG_EX_NONE) r = with[nd.index];
-    } else {
-      bg_ex ops[3] = {nd.a, nd.b, nd.c}, rs[3] = {nd.a, nd.b, nd.c};
-      int changed = 0;
-      for (int i = 0; i < ar; i++)
-        if (d->mask[ops[i]] & bit) {
-          rs[i] = d->memo[ops[i]];
-          changed |= rs[i] != ops[i];
-        }
-      if (changed) r = bg_dag_op(d, nd.op, rs[0], rs[1], rs[2]);
-      if (r == BG_EX_NONE) return BG_EX_NONE;
-    }
-    d->memo[id] = r;
-    d->stamp[id] = gen;
-    sp--;
-  }
-  return d->memo[e];
+  subst_ctx c = {leaf_op, n, with, (unsigned char)(1u << leaf_op)};
+  if (!(d->mask[e] & c.bit)) return e;
+  return walk(d, e, c.bit, subst_visit, &c);
 }
 
 /* ---- dependence ------------------------------------------------------------------------ */
