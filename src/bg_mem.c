@@ -61,8 +61,7 @@ char *bg_strndup(const char *s, size_t n) {
 
 char *bg_strdup(const char *s) { return bg_strndup(s, strlen(s)); }
 
-int bg_mem_grow(void **arr, int *cap, int need, size_t elem) {
-  if (need <= *cap) return 0;
+int bg_mem_grow_slow(void **arr, int *cap, int need, size_t elem) {
   int nc = *cap ? *cap * 2 : 8;
   while (nc < need) nc *= 2;
   void *p = bg_realloc(*arr, (size_t)nc * elem);

@@ -28,7 +28,11 @@ int bg_arena_reserve(bg_arena **a, size_t n);
 void bg_arena_free(bg_arena *a);
 
 /* Grow the array *arr of *cap elements of elem bytes so that it holds need (capacity doubled,
-** at least 8): 0, or BG_ENOMEM with *arr and *cap unchanged. */
-int bg_mem_grow(void **arr, int *cap, int need, size_t elem);
+** at least 8): 0, or BG_ENOMEM with *arr and *cap unchanged.  (The check is inline, the growth
+** in bg_mem.c.) */
+int bg_mem_grow_slow(void **arr, int *cap, int need, size_t elem);
+static inline int bg_mem_grow(void **arr, int *cap, int need, size_t elem) {
+  return need <= *cap ? 0 : bg_mem_grow_slow(arr, cap, need, elem);
+}
 
 #endif

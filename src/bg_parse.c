@@ -799,7 +799,7 @@ int bg_parse(const char *name, const char *text, bg_subsys_table *subs, bg_stmt 
   /* a statement takes at least one line: reserve once instead of doubling a large array */
   stmt_vec sv = {0};
   int lines = 1;
-  for (const char *c = text; (c = strpbrk(c, "\r\n")) != NULL; c++) lines += c[0] == '\n' || c[1] != '\n';
+  for (const char *c = text; (c = strchr(c, '\n')) != NULL; c++) lines++;   /* LF or CR LF; a CR-only file grows it */
   if (vec_reserve(&sv, lines)) return poom(P);
   P->ar = &sv.arena;
   while (P->status == 0) {
