@@ -28,6 +28,9 @@ pkg_check_modules(PLPLOT REQUIRED IMPORTED_TARGET plplot)
 pkg_check_modules(MATIO REQUIRED IMPORTED_TARGET matio)
 pkg_check_modules(CMOCKA REQUIRED IMPORTED_TARGET cmocka)
 pkg_check_modules(JANSSON REQUIRED IMPORTED_TARGET jansson)
+pkg_check_modules(MHD REQUIRED IMPORTED_TARGET libmicrohttpd)
+find_package(Threads REQUIRED)
+find_program(NPM npm REQUIRED)
 find_library(SUN_CVODE sundials_cvode REQUIRED)
 find_library(SUN_KINSOL sundials_kinsol REQUIRED)
 find_library(SUN_NVEC sundials_nvecserial REQUIRED)
@@ -65,11 +68,29 @@ add_custom_command(OUTPUT ${EMBED_C}
   COMMAND ${CMAKE_COMMAND} -DOUT=${EMBED_C} -DDIR=${CMAKE_SOURCE_DIR}/model -P ${CMAKE_SOURCE_DIR}/scripts/embed.cmake
   DEPENDS ${CTBA_MODEL_FILES} ${CMAKE_SOURCE_DIR}/scripts/embed.cmake
   COMMENT "Embedding vehicle model files")
+# The design page of `ctba serve` (web/): its plotting library comes from npm (web/package.json,
+# web/package-lock.json; `npm ci` in the build folder, offline from npm's cache once it has run),
+# and the page is embedded in the binary like the model files.
+set(WEB_BUILD ${CMAKE_BINARY_DIR}/web)
+set(WEB_STAMP ${WEB_BUILD}/node_modules/.package-lock.json)
+add_custom_command(OUTPUT ${WEB_STAMP}
+  COMMAND ${CMAKE_COMMAND} -E make_directory ${WEB_BUILD}
+  COMMAND ${CMAKE_COMMAND} -E copy ${CMAKE_SOURCE_DIR}/web/package.json ${CMAKE_SOURCE_DIR}/web/package-lock.json ${WEB_BUILD}/
+  COMMAND ${CMAKE_COMMAND} -E chdir ${WEB_BUILD} ${NPM} ci --prefer-offline --no-audit --no-fund --loglevel=error
+  DEPENDS ${CMAKE_SOURCE_DIR}/web/package.json ${CMAKE_SOURCE_DIR}/web/package-lock.json
+  COMMENT "Installing the design page's npm packages (npm ci)")
+file(GLOB CTBA_WEB_FILES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/web/src/*)
+set(EMBED_WEB_C ${CMAKE_BINARY_DIR}/ctba_embedded_web.c)
+add_custom_command(OUTPUT ${EMBED_WEB_C}
+  COMMAND ${CMAKE_COMMAND} -DOUT=${EMBED_WEB_C} -DSRC=${CMAKE_SOURCE_DIR}/web/src
+          -DVENDOR=${WEB_BUILD}/node_modules/uplot/dist -P ${CMAKE_SOURCE_DIR}/scripts/embed_web.cmake
+  DEPENDS ${CTBA_WEB_FILES} ${WEB_STAMP} ${CMAKE_SOURCE_DIR}/scripts/embed_web.cmake
+  COMMENT "Embedding the design page")
 file(GLOB CTBA_SOURCES CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/app/*.c)
 list(FILTER CTBA_SOURCES EXCLUDE REGEX ".*/ctba_main\\.c$")
-add_library(ctbaapp STATIC ${CTBA_SOURCES} ${EMBED_C})
+add_library(ctbaapp STATIC ${CTBA_SOURCES} ${EMBED_C} ${EMBED_WEB_C})
 target_include_directories(ctbaapp PUBLIC ${CMAKE_SOURCE_DIR}/app)
-target_link_libraries(ctbaapp PUBLIC bgcli PkgConfig::PLPLOT PkgConfig::MATIO)
+target_link_libraries(ctbaapp PUBLIC bgcli PkgConfig::PLPLOT PkgConfig::MATIO PkgConfig::MHD Threads::Threads)
 
 add_executable(ctba ${CMAKE_SOURCE_DIR}/app/ctba_main.c)
 target_link_libraries(ctba PRIVATE ctbaapp)

@@ -13,6 +13,7 @@
 **   ctba_modes.c     eigenvalues named by motion, `ctba modes`
 **   ctba_report.c    the report: K&C + step steer + modes in one folder
 **   ctba_cmd.c       the commands static, equations, graph, params and step-steer
+**   ctba_serve.c ctba_serve_eval.c ctba_serve_json.c   `ctba serve` (ctba_serve.h inside)
 **   ctba_main.c      the `ctba` command line (getopt_long), the common options into ctba_ctx
 **   ctba_table.c ctba_mat.c ctba_plot.c ctba_html.c ctba_progress.c   the outputs (ctba_out.h)
 ** The application includes only the public headers (bg.h, bg_cli.h) and its own.  Status
@@ -43,7 +44,8 @@ typedef struct {
 ** operands.  The common options are in the ctba_ctx. */
 typedef enum {
   CTBA_OPT_SPEED = 256, CTBA_OPT_STEER, CTBA_OPT_RAMP, CTBA_OPT_T_END, CTBA_OPT_T_STEP, CTBA_OPT_SPEED_GAIN,
-  CTBA_OPT_DT, CTBA_OPT_STEPS, CTBA_OPT_MEASURED, CTBA_OPT_LATEX, CTBA_OPT_RIG
+  CTBA_OPT_DT, CTBA_OPT_STEPS, CTBA_OPT_MEASURED, CTBA_OPT_LATEX, CTBA_OPT_RIG,
+  CTBA_OPT_PORT, CTBA_OPT_BIND, CTBA_OPT_THREADS, CTBA_OPT_TIMEOUT
 } ctba_opt_id;
 typedef struct {
   ctba_opt_id id;
@@ -121,6 +123,9 @@ typedef struct ctba_kc_rig ctba_kc_rig;
 int ctba_kc_rig_new(const ctba_ctx *ctx, ctba_kc_rig **rig, char *err, size_t errlen);
 void ctba_kc_rig_free(ctba_kc_rig **rig);
 int ctba_kc_rig_run(ctba_kc_rig *rig, ctba_kc_test test, int steps, double range_scale, ctba_kc_result *res, char *err, size_t errlen);
+/* Push another parameter set into a compiled rig and solve its static state again: the rig then
+** answers as one made by ctba_kc_rig_new with that set (no recompilation). */
+int ctba_kc_rig_update(ctba_kc_rig *rig, const ctba_params *p, char *err, size_t errlen);
 /* ntests tests on one rig into res[0..ntests); on failure every res[i] is left empty. */
 int ctba_kc_run_tests(const ctba_ctx *ctx, const ctba_kc_test *tests, int ntests, int steps, double range_scale, ctba_kc_result *res, char *err, size_t errlen);
 
@@ -168,6 +173,8 @@ double ctba_step_metric(const ctba_step_result *r, const char *key);
 ** step_steer_tyres.png/.svg) and, when json is not NULL, the members "metrics", "run" and
 ** "files" into json's currently open object. */
 int ctba_step_write(const ctba_step_result *r, const char *dir, bg_json *json, char *err, size_t errlen);
+/* Only the JSON members of ctba_step_write ("metrics", "run"), no files. */
+void ctba_step_json(const ctba_step_result *r, bg_json *json);
 
 /* ISO 7401 analysis of one response channel y(t), n samples: t0 is the instant the input
 ** reaches 50 % of its final value; steady = mean over [t_end - 0.5 s, t_end]; response time =
@@ -199,6 +206,11 @@ typedef struct {
   char name[64];
 } ctba_mode;
 int ctba_modes_run(const ctba_ctx *ctx, double speed_kph, ctba_mode **modes, int *nmodes, char *err, size_t errlen);
+/* The same on a compiled vehicle composition m with the parameters already pushed; m's U0 and
+** steering input are changed.  *modes is the caller's (bg_free). */
+int ctba_modes_run_model(bg_model *m, double speed_kph, ctba_mode **modes, int *nmodes, char *err, size_t errlen);
+/* The modes as the JSON array of `ctba modes --json` (name, re, im, freq_hz, damping_ratio). */
+void ctba_modes_json(bg_json *j, const ctba_mode *md, int nm);
 
 /* Commands: 0, 1 (a model or input error, message on stderr) or 2 (usage). */
 int ctba_cmd_modes(ctba_ctx *ctx, const ctba_args *a);
@@ -210,5 +222,6 @@ int ctba_cmd_static(ctba_ctx *ctx, const ctba_args *a);
 int ctba_cmd_equations(ctba_ctx *ctx, const ctba_args *a);
 int ctba_cmd_graph(ctba_ctx *ctx, const ctba_args *a);
 int ctba_cmd_params(ctba_ctx *ctx, const ctba_args *a);
+int ctba_cmd_serve(ctba_ctx *ctx, const ctba_args *a);     /* ctba_serve.c: the live design page */
 
 #endif

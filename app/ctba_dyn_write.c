@@ -116,6 +116,12 @@ int ctba_step_write(const ctba_step_result *r, const char *dir, bg_json *json, c
     rc = dyn_plot_hist(r->hist, dir, "step_steer", title, err, errlen);
   }
   if (rc || !json) return rc;
+  ctba_step_json(r, json);
+  dyn_json_files(json, "step_steer", 1);
+  return 0;
+}
+
+void ctba_step_json(const ctba_step_result *r, bg_json *json) {
   bg_json_key(json, "metrics");
   bg_json_begin_object(json);
   for (int i = 0; i < r->nmetrics; i++) {
@@ -134,7 +140,5 @@ int ctba_step_write(const ctba_step_result *r, const char *dir, bg_json *json, c
   bg_json_key(json, "drive_torque_max_N_m");
   bg_json_number(json, r->drive_torque_max_Nm);
   bg_json_end_object(json);
-  dyn_json_files(json, "step_steer", 1);
-  return 0;
 }
 

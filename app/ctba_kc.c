@@ -190,6 +190,24 @@ static int rig_solve(ctba_kc_rig *r, char *err, size_t errlen) {
   return rc;
 }
 
+/* The half track and the static equilibrium with every pad force at zero (the start of every
+** test), from the model's initial state, for the parameters in the model now. */
+static int rig_static(ctba_kc_rig *r, char *err, size_t errlen) {
+  int iw = bg_model_param_index(r->m, "w2"), rc;
+  r->w2 = iw >= 0 ? bg_model_param_value(r->m, iw) : NAN;
+  if (!(r->w2 > 0)) {
+    snprintf(err, errlen, "K&C rig: the model has no positive parameter 'w2' (half track)");
+    return BG_ENAME;
+  }
+  if ((rc = bg_model_initial_state(r->m, r->x)) || (rc = rig_load(r, NULL, 0)) ||
+      (rc = rig_solve(r, err, errlen))) {
+    if (rc && !err[0]) snprintf(err, errlen, "K&C rig: %s", bg_model_errmsg(r->m));
+    return rc;
+  }
+  memcpy(r->xs, r->x, (size_t)(r->n > 0 ? r->n : 1) * sizeof *r->x);
+  return 0;
+}
+
 int ctba_kc_rig_new(const ctba_ctx *ctx, ctba_kc_rig **out, char *err, size_t errlen) {
   *out = NULL;
   ctba_kc_rig *r = bg_calloc(1, sizeof *r);
@@ -214,13 +232,6 @@ int ctba_kc_rig_new(const ctba_ctx *ctx, ctba_kc_rig **out, char *err, size_t er
       ctba_kc_rig_free(&r);
       return BG_ENAME;
     }
-  int iw = bg_model_param_index(r->m, "w2");
-  r->w2 = iw >= 0 ? bg_model_param_value(r->m, iw) : NAN;
-  if (!(r->w2 > 0)) {
-    snprintf(err, errlen, "K&C rig: the model has no positive parameter 'w2' (half track)");
-    ctba_kc_rig_free(&r);
-    return BG_ENAME;
-  }
   size_t nx = (size_t)(r->n > 0 ? r->n : 1);
   r->x = bg_calloc(nx, sizeof *r->x);
   r->xs = bg_calloc(nx, sizeof *r->xs);
@@ -230,16 +241,19 @@ int ctba_kc_rig_new(const ctba_ctx *ctx, ctba_kc_rig **out, char *err, size_t er
     ctba_kc_rig_free(&r);
     return BG_ENOMEM;
   }
-  /* static equilibrium with every pad force at zero: the start of every test */
-  if ((rc = bg_model_initial_state(r->m, r->x)) || (rc = rig_load(r, NULL, 0)) ||
-      (rc = rig_solve(r, err, errlen))) {
-    if (rc && !err[0]) snprintf(err, errlen, "K&C rig: %s", bg_model_errmsg(r->m));
+  if ((rc = rig_static(r, err, errlen))) {
     ctba_kc_rig_free(&r);
     return rc;
   }
-  memcpy(r->xs, r->x, nx * sizeof *r->x);
   *out = r;
   return 0;
+}
+
+int ctba_kc_rig_update(ctba_kc_rig *r, const ctba_params *p, char *err, size_t errlen) {
+  if (err && errlen) err[0] = 0;
+  if (!r || !p) return bg_cli_err(err, errlen, BG_EARG, "no rig or parameter set");
+  int rc = ctba_push_params(p, r->m, err, errlen);
+  return rc ? rc : rig_static(r, err, errlen);
 }
 
 /* The abscissa of test t at the current outputs (in the test's unit). */

@@ -10,6 +10,7 @@
 **   ctba equations       the state equations as the engine derives them (--latex)
 **   ctba graph           the bond graph through Graphviz (--out DIR)
 **   ctba params          the parameter set as a file that --params reads back
+**   ctba serve           the live design page and its JSON service (ctba_serve.c)
 **
 ** The command line is read by getopt_long in two passes.  Before the command word only the
 ** common options (--params, --set, --out, --json, --model-dir, --quiet) and --help / --version
@@ -52,6 +53,10 @@ static const struct option all_options[] = {
     {"measured", required_argument, NULL, CTBA_OPT_MEASURED},
     {"latex", no_argument, NULL, CTBA_OPT_LATEX},
     {"rig", no_argument, NULL, CTBA_OPT_RIG},
+    {"port", required_argument, NULL, CTBA_OPT_PORT},
+    {"bind", required_argument, NULL, CTBA_OPT_BIND},
+    {"threads", required_argument, NULL, CTBA_OPT_THREADS},
+    {"timeout", required_argument, NULL, CTBA_OPT_TIMEOUT},
     {NULL, 0, NULL, 0},
 };
 #define NCOMMON 8   /* the first NCOMMON entries are accepted by every command */
@@ -99,6 +104,13 @@ static const ctba_command commands[] = {
     {"graph", ctba_cmd_graph, 0, 0, "[--out DIR]",
      "The bond graph and each subsystem as DOT, and SVG through Graphviz (default ctba-graph).\n"},
     {"params", ctba_cmd_params, 0, 0, "", "The parameter set, as a file --params reads back.\n"},
+    {"serve", ctba_cmd_serve, BIT(CTBA_OPT_PORT) | BIT(CTBA_OPT_BIND) | BIT(CTBA_OPT_THREADS) | BIT(CTBA_OPT_TIMEOUT), 0,
+     "[--port P] [--bind ADDR] [--threads N] [--timeout S]",
+     "The live design page and its JSON service over HTTP (docs/serve.md); prints the URL.\n"
+     "  --port P               port to listen on (8765; 0: any free port)\n"
+     "  --bind ADDR            address to listen on (127.0.0.1; an IPv4 or IPv6 address)\n"
+     "  --threads N            designs computed at once (one per processor)\n"
+     "  --timeout S            close a connection idle for S seconds (10)\n"},
 };
 #define NCOMMANDS ((int)(sizeof commands / sizeof commands[0]))
 
@@ -127,6 +139,7 @@ static void usage(FILE *f) {
           "  equations [--latex]            the state equations as the engine derives them\n"
           "  graph [--out DIR]              the bond graph (DOT, and SVG through Graphviz)\n"
           "  params                         the parameter set, as a file --params reads back\n"
+          "  serve [--port P] [--bind ADDR] the live design page (prints its URL)\n"
           "%s"
           "'ctba COMMAND --help' describes one command.\n",
           common_help);

@@ -210,7 +210,19 @@ int ctba_modes_run(const ctba_ctx *ctx, double speed_kph, ctba_mode **modes, int
   bg_model *m;
   int rc = ctba_build(ctx, "vehicle.bg", &m, err, errlen);
   if (rc) return rc;
-  int n = bg_model_nstates(m);
+  rc = ctba_modes_run_model(m, speed_kph, modes, nmodes, err, errlen);
+  bg_model_free(&m);
+  return rc;
+}
+
+int ctba_modes_run_model(bg_model *m, double speed_kph, ctba_mode **modes, int *nmodes, char *err, size_t errlen) {
+  *modes = NULL;
+  *nmodes = 0;
+  if (!(speed_kph > 0) || !isfinite(speed_kph)) {
+    snprintf(err, errlen, "the speed must be a positive number of km/h (got %g): the linear tyre laws need forward speed", speed_kph);
+    return BG_EARG;
+  }
+  int rc, n = bg_model_nstates(m);
   size_t nn = (size_t)n;
   double *x = bg_calloc(nn * (nn + 5) + 1, sizeof(double));
   motion *mot = bg_calloc(nn + 1, sizeof *mot);
@@ -276,7 +288,6 @@ done:
   bg_free(out);
   bg_free(mot);
   bg_free(x);
-  bg_model_free(&m);
   return rc;
 }
 
@@ -304,7 +315,7 @@ static void print_table(FILE *f, double speed_kph, const ctba_mode *md, int nm) 
 }
 
 /* JSON for one mode list (shared with the report through the same field names). */
-static void json_modes(bg_json *j, const ctba_mode *md, int nm) {
+void ctba_modes_json(bg_json *j, const ctba_mode *md, int nm) {
   bg_json_begin_array(j);
   for (int k = 0; k < nm; k++) {
     bg_json_begin_object(j);
@@ -349,7 +360,7 @@ int ctba_cmd_modes(ctba_ctx *ctx, const ctba_args *a) {
       bg_json_key(j, "speed_kph");
       bg_json_number(j, speed);
       bg_json_key(j, "modes");
-      json_modes(j, md, nm);
+      ctba_modes_json(j, md, nm);
       bg_json_end_object(j);
       if (bg_json_finish(j)) {
         fprintf(stderr, "ctba: error: %s\n", bg_json_errmsg(j));

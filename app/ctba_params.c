@@ -149,6 +149,35 @@ void ctba_params_free(ctba_params **pp) {
 
 const char *ctba_params_errmsg(const ctba_params *p) { return p ? p->errmsg : ""; }
 
+int ctba_params_copy(ctba_params *dst, const ctba_params *src) {
+  char **files;
+  int i, k;
+  if (!dst || !src) return BG_EARG;
+  if (dst == src) return BG_OK;
+  files = bg_calloc((size_t)(src->nfiles > 0 ? src->nfiles : 1), sizeof *files);
+  for (i = 0; files && i < src->nfiles; i++)
+    if (!(files[i] = bg_strdup(src->files[i]))) {
+      while (i > 0) bg_free(files[--i]);
+      bg_free(files);
+      files = NULL;
+    }
+  if (!files) {
+    set_err(dst, NULL, 0, 0, "out of memory");
+    return BG_ENOMEM;
+  }
+  for (i = 0; i < dst->nfiles; i++) bg_free(dst->files[i]);
+  bg_free(dst->files);
+  dst->files = files;
+  dst->nfiles = src->nfiles;
+  dst->st = src->st;
+  for (i = 0; i < CTBA_NPARAMS; i++)   /* locations point into the set's own copies of the names */
+    for (k = 0; dst->st.loc[i].file && k < src->nfiles; k++)
+      if (src->st.loc[i].file == src->files[k]) dst->st.loc[i].file = files[k];
+  dst->seq = src->seq;
+  dst->errmsg[0] = '\0';
+  return BG_OK;
+}
+
 /* Keep a copy of a file name for locations; returns it, NULL when out of memory. */
 static const char *intern_file(ctba_params *p, const char *name) {
   char **nf;

@@ -224,6 +224,12 @@ bg_units *ctba_params_units(const ctba_params *p);
 ** none.  Owned by the set, valid until the next call on it. */
 const char *ctba_params_errmsg(const ctba_params *p);
 
+/* Make dst a copy of src: every value, which were given and where (so messages point at the
+** same lines), as if the same files and --set had been read into dst.  dst keeps its own unit
+** system.  A server that holds one set per thread resets it to its base design this way before
+** each request's overrides.  BG_OK, BG_EARG or BG_ENOMEM (dst then unchanged). */
+int ctba_params_copy(ctba_params *dst, const ctba_params *src);
+
 /* Read a parameter file / text (name is used in messages).  On any error the set is left as it
 ** was.  Status: BG_OK, BG_EIO, BG_ESYNTAX (missing '=', bad number), BG_ENAME (unknown name,
 ** duplicate), BG_EUNIT, BG_EVALUE (sign), BG_ENOMEM. */

@@ -210,7 +210,7 @@ BG_API char *bg_strdup(const char *s);
 BG_API char *bg_strndup(const char *s, size_t n);
 /* Test hook: fail the allocation that comes n allocations from now (n = 1: the next one) and
 ** every one after it; n = 0 turns failure off.  Returns the number of allocations made since
-** the last call (to size an out-of-memory loop). */
+** the last call (to size an out-of-memory loop), counted in the calling thread. */
 BG_API long bg_mem_fail_after(long n);
 
 /* ---- units ----------------------------------------------------------------------------- */

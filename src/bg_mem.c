@@ -16,8 +16,10 @@
 #include <stdlib.h>
 #include <string.h>
 
-static long fail_at = 0;   /* allocation number that fails, 0 = never */
-static long count = 0;     /* allocations since the last bg_mem_fail_after() */
+/* The count is per thread, so that a program that allocates from several threads (ctba serve)
+** has no data race; the failure hook is set by a test before it allocates, from one thread. */
+static long fail_at = 0;                 /* allocation number that fails, 0 = never */
+static _Thread_local long count = 0;     /* allocations since the last bg_mem_fail_after() */
 
 static int should_fail(void) {
   count++;
