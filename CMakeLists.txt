@@ -114,6 +114,11 @@ add_test(NAME app_public_headers COMMAND sh ${CMAKE_SOURCE_DIR}/scripts/check-ap
          ${CMAKE_SOURCE_DIR} ${PLPLOT_INCLUDE_DIRS} ${MATIO_INCLUDE_DIRS} ${JANSSON_INCLUDE_DIRS} ${UDUNITS_INCLUDE_DIRS})
 add_test(NAME exports COMMAND sh ${CMAKE_SOURCE_DIR}/scripts/check-exports.sh $<TARGET_FILE:bgengine>
          $<TARGET_FILE:bgcli> ${CMAKE_SOURCE_DIR}/include)
+# The design page in a real browser (Debian's chromium, driven by playwright-core from the npm install).
+find_program(NODE node REQUIRED)
+add_test(NAME serve_browser COMMAND ${NODE} ${CMAKE_SOURCE_DIR}/tests/browser_serve.js $<TARGET_FILE:ctba> ${WEB_BUILD}/node_modules
+         WORKING_DIRECTORY ${CMAKE_BINARY_DIR})
+set_tests_properties(serve_browser PROPERTIES LABELS slow TIMEOUT 600)
 file(GLOB TEST_SCRIPTS CONFIGURE_DEPENDS ${CMAKE_SOURCE_DIR}/tests/cli_*.sh)
 foreach(src ${TEST_SCRIPTS})
   get_filename_component(name ${src} NAME_WE)

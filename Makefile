@@ -6,7 +6,7 @@ OUT   ?= ctba-report
 FUZZ_SECONDS ?= 60
 PREFIX ?= /usr/local
 
-.PHONY: all deps build run test valgrind asan fuzz bench install clean
+.PHONY: all deps build run test valgrind asan fuzz bench bench-serve install clean
 
 all: build
 
@@ -49,6 +49,11 @@ install: build
 
 bench: build
 	@sh bench/run.sh $(BUILD)
+
+# ctba serve: evaluation reused vs rebuilt, 8 HTTP clients at once, slider-to-redraw in Chromium
+bench-serve: build
+	@$(BUILD)/bench_serve $(BUILD)/ctba
+	@node bench/serve_page.js $(BUILD)/ctba $(BUILD)/web/node_modules
 
 clean:
 	rm -rf $(BUILD) $(BUILD)-asan $(BUILD)-fuzz

@@ -71,7 +71,8 @@ struct ctba_serve_run {
   char *set_text[CTBA_EVAL_MAX_SETS], *set_field[CTBA_EVAL_MAX_SETS];
   char *file_text, *file_name;
   char *meas_text, *meas_name;
-  int curves;
+  int curves;                     /* 0: none, 1: every column, 2: the abscissa and those named */
+  json_t *curve_names;            /* for 2: an array of strings */
 };
 
 const ctba_eval_req *ctba_serve_run_req(const ctba_serve_run *r) { return r ? &r->req : NULL; }
@@ -87,6 +88,7 @@ void ctba_serve_run_free(ctba_serve_run **rp) {
   bg_free(r->file_name);
   bg_free(r->meas_text);
   bg_free(r->meas_name);
+  json_decref(r->curve_names);
   bg_free(r);
   *rp = NULL;
 }
@@ -325,8 +327,16 @@ ctba_serve_run *ctba_serve_run_parse(const char *body, size_t len, const char *k
   }
   if (!rc && (v = json_object_get(root, "options"))) rc = read_options(&d, v, r);
   if (!rc && (v = json_object_get(root, "curves"))) {
-    if (!json_is_boolean(v)) rc = bad(&d, "curves", "expected true or false");
-    else r->curves = json_is_true(v);
+    size_t i;
+    json_t *c;
+    if (json_is_boolean(v)) r->curves = json_is_true(v);
+    else if (!json_is_array(v)) rc = bad(&d, "curves", "expected true, false or an array of column names");
+    json_array_foreach(v, i, c) if (!rc && !json_is_string(c)) {
+      char f[32];
+      snprintf(f, sizeof f, "curves[%zu]", i);
+      rc = bad(&d, f, "expected a column name");
+    }
+    if (!rc && json_is_array(v)) r->curves = 2, r->curve_names = json_incref(v);
   }
   if (!rc && (v = json_object_get(root, "measured"))) {
     rc = read_file_member(&d, "measured", v, "measured.csv", &r->meas_name, &r->meas_text);
@@ -404,19 +414,30 @@ static void metric_item(bg_json *j, const char *key, const ctba_metric *m, const
   bg_json_end_object(j);
 }
 
+/* Whether column c of t is sent: the abscissa always, the others as the request says. */
+static int wanted(const ctba_serve_run *r, const ctba_table *t, size_t c) {
+  if (c == 0 || r->curves == 1) return 1;
+  size_t i;
+  json_t *n;
+  json_array_foreach(r->curve_names, i, n) if (!strcmp(json_string_value(n), ctba_table_name(t, c))) return 1;
+  return 0;
+}
+
 /* {"columns": [...], "units": [...], "data": [[column 0], [column 1], ...]} */
-static void table_json(bg_json *j, const ctba_table *t) {
+static void table_json(const ctba_serve_run *r, bg_json *j, const ctba_table *t) {
   size_t nc = ctba_table_ncols(t), nr = ctba_table_nrows(t);
   bg_json_begin_object(j);
   for (int pass = 0; pass < 2; pass++) {
     bg_json_key(j, pass ? "units" : "columns");
     bg_json_begin_array(j);
-    for (size_t c = 0; c < nc; c++) bg_json_string(j, pass ? ctba_table_unit(t, c) : ctba_table_name(t, c));
+    for (size_t c = 0; c < nc; c++)
+      if (wanted(r, t, c)) bg_json_string(j, pass ? ctba_table_unit(t, c) : ctba_table_name(t, c));
     bg_json_end_array(j);
   }
   bg_json_key(j, "data");
   bg_json_begin_array(j);
-  for (size_t c = 0; c < nc; c++) bg_json_number_array(j, ctba_table_column(t, c), nr);
+  for (size_t c = 0; c < nc; c++)
+    if (wanted(r, t, c)) bg_json_number_array(j, ctba_table_column(t, c), nr);
   bg_json_end_array(j);
   bg_json_end_object(j);
 }
@@ -464,7 +485,7 @@ static int kc_json(const ctba_serve_run *r, const ctba_eval_out *o, const char *
     bg_json_begin_object(j);
     for (int i = 0; i < o->nkc; i++) {
       bg_json_key(j, ctba_kc_test_key(o->kc[i].test));
-      table_json(j, o->kc[i].curves);
+      table_json(r, j, o->kc[i].curves);
     }
     bg_json_end_object(j);
   }
@@ -504,7 +525,7 @@ static void step_json(const ctba_serve_run *r, const ctba_eval_out *o, bg_json *
   ctba_step_json(s, j);
   if (r->curves) {
     bg_json_key(j, "curves");
-    table_json(j, s->hist);
+    table_json(r, j, s->hist);
   }
   bg_json_key(j, "metric_list");
   bg_json_begin_array(j);

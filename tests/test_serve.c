@@ -374,6 +374,18 @@ static void test_each_analysis_vs_cli(void **state) {
   json_decref(c);
   json_decref(a);
 
+  /* only the columns asked for, after the abscissa */
+  a = run("{\"analyses\": [\"step-steer\", \"kc\"], \"curves\": [\"yaw_rate\", \"toe_r\", \"nothing\"]}", &st);
+  assert_int_equal(st, 200);
+  json_t *sc = json_object_get(json_object_get(json_object_get(a, "step_steer"), "curves"), "columns");
+  assert_int_equal(json_array_size(sc), 2);
+  assert_string_equal(json_string_value(json_array_get(sc, 0)), "t");
+  assert_string_equal(json_string_value(json_array_get(sc, 1)), "yaw_rate");
+  json_t *kcc = json_object_get(json_object_get(json_object_get(json_object_get(a, "kc"), "curves"), "lateral"), "columns");
+  assert_int_equal(json_array_size(kcc), 2);
+  assert_string_equal(json_string_value(json_array_get(kcc, 1)), "toe_r");
+  json_decref(a);
+
   a = run("{\"analyses\": [\"modes\"]}", &st);
   assert_int_equal(st, 200);
   c = cli_json("modes");
@@ -418,7 +430,8 @@ static void test_bad_requests(void **state) {
       {"{\"analyses\": [\"kc\"], \"options\": {\"step-steer\": {\"steer_deg\": 0}}}", 400, "options.step-steer.steer_deg", "must not be 0"},
       {"{\"analyses\": [\"kc\"], \"options\": {\"step-steer\": {\"t_end_s\": 0.7}}}", 400, "options.step-steer.t_end_s", "0.5 s after"},
       {"{\"analyses\": [\"kc\"], \"options\": {\"modes\": {\"speed_kph\": -1}}}", 400, "options.modes.speed_kph", "outside"},
-      {"{\"analyses\": [\"kc\"], \"curves\": 1}", 400, "curves", "true or false"},
+      {"{\"analyses\": [\"kc\"], \"curves\": 1}", 400, "curves", "expected true, false or an array"},
+      {"{\"analyses\": [\"kc\"], \"curves\": [\"toe_l\", 2]}", 400, "curves[1]", "expected a column name"},
       {"{\"analyses\": [\"modes\"], \"measured\": {\"text\": \"x\"}}", 400, "measured", "needs the analysis kc"},
       {"{\"analyses\": [\"kc\"], \"measured\": {\"name\": \"rig.csv\", \"text\": \"test,input\\nbump,1\\n\"}}", 400, "measured", "rig.csv:1:"},
       {"{\"analyses\": [\"kc\"], \"measured\": {\"name\": \"../../etc/rig.csv\", \"text\": \"# x\\n\"}}", 400, "measured", "rig.csv:"},

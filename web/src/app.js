@@ -201,6 +201,8 @@
     ch.firstInput = null;
     const body = { params: designBody(), analyses: ch.analyses };
     if (ch.name === 'fast' && ctba.measured) body.measured = { name: ctba.measured.name, text: ctba.measured.text };
+    /* the step steer's time histories are many: only the columns on show (all, the first time) */
+    if (ch.name === 'slow') body.curves = ctba.stepColumns ? STEP_DEFAULT.map((d, k) => ctba.choice[`step-${k}`] || d) : true;
     ch.lastSent = body;
     try {
       const r = await fetch('/api/run', { method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify(body) });
@@ -380,12 +382,14 @@
   function renderStep(res) {
     const s = res.step_steer, t = s.curves, box = $('#step-charts');
     if (!t) return;
+    if (!ctba.stepColumns) ctba.stepColumns = t.columns.slice(1);
     const base = ctba.baseline && ctba.baseline.slow && ctba.baseline.slow.step_steer.curves;
-    const cols = t.columns.slice(1);
+    const cols = ctba.stepColumns;
     STEP_DEFAULT.forEach((def, k) => {
       const id = `step-${k}`;
-      const ch = ctba.choice[id] || (cols.includes(def) ? def : cols[k % cols.length]);
-      const sel = selector(`sel-${id}`, cols, ch, (v) => { ctba.choice[id] = v; renderStep(ctba.channels.slow.res); });
+      const ch = ctba.choice[id] || def;
+      const sel = selector(`sel-${id}`, cols, ch, (v) => { ctba.choice[id] = v; send(ctba.channels.slow); });
+      if (!t.columns.includes(ch)) return;   /* asked for, on its way */
       const series = [{ label: ch, color: COLORS[k % COLORS.length] }], tables = [[t.data[0], col(t, ch)]];
       if (base && base.columns.includes(ch)) {
         series.push({ label: `${ch} baseline`, color: COLORS[k % COLORS.length], dash: true });
