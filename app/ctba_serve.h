@@ -8,7 +8,7 @@
 ** them, then validated) evaluated for a set of analyses on a workspace.  A workspace holds the
 ** compositions compiled once (the K&C rig, the vehicle for the step steer, the vehicle for the
 ** modes) and a parameter set of its own; a request only pushes the design's values into them.
-** Workspaces live in a pool, one per server thread, taken and given back around each request.
+** Workspaces live in a pool, one per worker thread of the server, each taken by its worker.
 **
 ** Thread safety.  Each workspace is used by one thread at a time.  udunits2, under every unit
 ** conversion (parameter values with units, model compilation), keeps global parser state, so
