@@ -454,7 +454,7 @@ static void on_completed(void *cls, struct MHD_Connection *c, void **con_cls, en
 
 /* libmicrohttpd's messages: kept for a failure to start, dropped afterwards. */
 static char mhd_last_error[512];
-static int mhd_started;
+static _Atomic int mhd_started;
 static void on_mhd_log(void *cls, const char *fmt, va_list ap) {
   (void)cls;
   if (!mhd_started) vsnprintf(mhd_last_error, sizeof mhd_last_error, fmt, ap);

@@ -147,6 +147,23 @@ async function main() {
     const shownK = await page.inputValue('input.num[data-param="k_ty"]'), shownE = await page.inputValue('input.num[data-param="EI_s"]');
     check(shownK === '3000' && shownE === '50', `the fields show the file's design (k_ty ${shownK}, EI_s ${shownE})`);
 
+    /* measured data: markers on the roll chart, the comparison table under the charts */
+    const meas = path.join(tmp, 'rig.csv');
+    fs.writeFileSync(meas, 'test,input,toe_l_deg,toe_r_deg,camber_l_deg,camber_r_deg\nroll,-2,0.09,-0.09,,\nroll,2,-0.09,0.09,,\n');
+    n = await renders();
+    await page.setInputFiles('#measured-file', meas);
+    await idleAfter(n);
+    const labels = (await plottedRollSteer()).labels;
+    check(labels.includes('toe_r measured'), `measured markers drawn (${labels.join(', ')})`);
+    const cmpText = await page.textContent('#comparison');
+    check(/rig\.csv/.test(cmpText) && /roll/.test(cmpText), `the comparison with rig.csv is shown ('${cmpText.slice(0, 80)}')`);
+
+    /* the bond graph, drawn by Graphviz through the server */
+    await page.click('#graph-show');
+    await page.selectOption('#graph-select', 'rig');
+    await page.waitForFunction(() => { const i = document.querySelector('#graph img'); return i && /rig\.svg$/.test(i.src) && i.complete && i.naturalWidth > 0; }, null, { timeout: 60000 });
+    check(true, 'the bond graph is drawn');
+
     /* a bad value: the server's message, the field marked, the last good answer kept */
     await page.fill('input.num[data-param="k_ty"]', '-5');
     await page.press('input.num[data-param="k_ty"]', 'Enter');
