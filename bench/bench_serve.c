@@ -10,7 +10,8 @@
 ** (argument 2, default 8) each send R requests (argument 3, default 25) one after another, every
 ** request a different design (k_ty varies), and the time from connect to the last byte of the
 ** answer is kept: median, 95th percentile and maximum over all requests, for a K&C + modes
-** request (with the curves, as the page asks) and a step-steer request.
+** request (with every curve, as the page asks) and a step-steer request (five time histories,
+** as the page asks).
 **
 ** Usage: bench_serve [CTBA_EXE] [CLIENTS] [REQUESTS] [ROUNDS]   (CTBA_EXE: ./ctba beside it)
 */
@@ -30,6 +31,14 @@
 
 /* ---- part 1 ---------------------------------------------------------------------------------- */
 
+/* CPU time of this thread, ms: what a request costs whatever else the machine runs. */
+static double cpu_ms(void) {
+  struct timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return 1e3 * (double)ts.tv_sec + 1e-6 * (double)ts.tv_nsec;
+}
+static double last_cpu;
+
 static double eval_reuse(ctba_eval_ws *w, unsigned analyses, int k) {
   ctba_eval_req q;
   ctba_eval_out o;
@@ -40,9 +49,10 @@ static double eval_reuse(ctba_eval_ws *w, unsigned analyses, int k) {
   q.set_names[0] = "params.k_ty";
   q.nsets = 1;
   q.analyses = analyses;
-  double t0 = now_ms();
+  double t0 = now_ms(), c0 = cpu_ms();
   if (ctba_eval_run(w, &q, &o, err, sizeof err)) fprintf(stderr, "bench_serve: %s\n", err), exit(1);
   double t = now_ms() - t0;
+  last_cpu = cpu_ms() - c0;
   ctba_eval_out_free(&o);
   return t;
 }
@@ -93,18 +103,19 @@ static void part1(int rounds) {
   ctba_eval_ws *w = ctba_eval_acquire(pool);
   static const struct { const char *name; unsigned a; } cases[] = {
       {"K&C + modes", CTBA_EVAL_KC | CTBA_EVAL_MODES}, {"step steer", CTBA_EVAL_STEP}, {"modes", CTBA_EVAL_MODES}};
-  double *a = malloc(2 * (size_t)rounds * sizeof *a), *b = a + rounds;
+  double *a = malloc(3 * (size_t)rounds * sizeof *a), *b = a + rounds, *cpu = b + rounds;
   printf("evaluation in process, one thread, median of %d interleaved rounds\n", rounds);
-  printf("  %-14s %14s %14s %8s\n", "analyses", "reused [ms]", "rebuilt [ms]", "faster");
+  printf("  %-14s %14s %14s %8s %16s\n", "analyses", "reused [ms]", "rebuilt [ms]", "faster", "reused, CPU [ms]");
   for (size_t c = 0; c < sizeof cases / sizeof cases[0]; c++) {
     eval_reuse(w, cases[c].a, 0);
     eval_rebuild(cases[c].a, 0);
     for (int r = 0; r < rounds; r++) {
       a[r] = eval_reuse(w, cases[c].a, r);
+      cpu[r] = last_cpu;
       b[r] = eval_rebuild(cases[c].a, r);
     }
     double ma = median(a, rounds), mb = median(b, rounds);
-    printf("  %-14s %14.2f %14.2f %7.0f %%\n", cases[c].name, ma, mb, 100 * (mb - ma) / mb);
+    printf("  %-14s %14.2f %14.2f %7.0f %% %16.2f\n", cases[c].name, ma, mb, 100 * (mb - ma) / mb, median(cpu, rounds));
   }
   /* the answer written as JSON (what the server adds to the evaluation) */
   static const struct { const char *name, *body; } answers[] = {
@@ -232,10 +243,12 @@ int main(int argc, char **argv) {
   pid_t srv = start_server(exe, (int)(ncpu > 0 ? ncpu : 2));
   printf("over HTTP (ctba serve, %ld threads), time from connect to the end of the answer\n", ncpu);
   for (int i = 0; i < 3; i++) request("{\"analyses\": [\"kc\", \"modes\", \"step-steer\"]}");
-  load("K&C + modes, with curves", "\"kc\", \"modes\"", 1, nreq);
-  load("K&C + modes, with curves", "\"kc\", \"modes\"", nclients, nreq);
-  load("step steer, with curves", "\"step-steer\"", 1, nreq);
-  load("step steer, with curves", "\"step-steer\"", nclients, nreq);
+  /* as the page asks: K&C with every curve, the step steer with the five on show */
+  static const char step[] = "\"step-steer\"], \"curves\": [\"yaw_rate\", \"lat_accel\", \"roll\", \"sideslip\", \"toe_rl\"";
+  load("K&C + modes", "\"kc\", \"modes\"", 1, nreq);
+  load("K&C + modes", "\"kc\", \"modes\"", nclients, nreq);
+  load("step steer", step, 1, nreq);
+  load("step steer", step, nclients, nreq);
   kill(srv, SIGTERM);
   waitpid(srv, NULL, 0);
   return 0;

@@ -61,7 +61,7 @@
     else delete errors[key];
     const list = Object.values(errors);
     $('#error').hidden = !list.length;
-    $('#error').textContent = list.map((e) => e.msg).join('\n');
+    $('#error').textContent = [...new Set(list.map((e) => e.msg))].join('\n');   /* both channels refuse a bad design */
     document.querySelectorAll('.param.bad').forEach((p) => p.classList.remove('bad'));
     for (const e of list) {
       const m = /^params\.(\w+)/.exec(e.field || '');
