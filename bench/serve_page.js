@@ -52,7 +52,7 @@ const summary = (v) => {
     const page = await browser.newPage();
     await page.goto(server.url);
     await page.waitForFunction(() => window.ctba && window.ctba.idle() && window.ctba.renders.kc > 0 && window.ctba.renders.step > 0);
-    await page.evaluate(() => { window.ctba.stats.kc = []; window.ctba.stats.step = []; });
+    await page.evaluate(() => { for (const k of Object.keys(window.ctba.stats)) window.ctba.stats[k] = []; });
     const slider = page.locator('input[type=range][data-param="k_ty"]');
     await slider.focus();
     for (let i = 0; i < N; i++) {
@@ -64,6 +64,8 @@ const summary = (v) => {
     const st = await page.evaluate(() => window.ctba.stats);
     console.log(`slider input to redrawn K&C curves and tables:  ${summary(st.kc)}`);
     console.log(`slider input to redrawn step-steer curves:      ${summary(st.step)}`);
+    console.log(`  of which in the server (K&C + modes):         ${summary(st.kcServer)}`);
+    console.log(`  the rest (transfer, parse, redraw), K&C:      ${summary(st.kc.map((v, i) => v - st.kcServer[i]))}`);
   } finally {
     await browser.close();
     server.proc.removeAllListeners('exit');

@@ -45,7 +45,7 @@
   const COLORS = ['#1f6feb', '#d1242f', '#1a7f37', '#8250df', '#bf8700', '#0a7c86'];
 
   const ctba = {
-    catalogue: null, info: {}, overrides: {}, charts: {}, stats: { kc: [], step: [] },
+    catalogue: null, info: {}, overrides: {}, charts: {}, stats: { kc: [], step: [], kcServer: [], stepServer: [] },
     baseline: null, measured: null, channels: {}, choice: {}, renders: { kc: 0, step: 0 },
   };
   window.ctba = ctba;
@@ -219,7 +219,9 @@
       ch.serverMs = j.elapsed_ms || 0;
       ch.render(j);
       ch.lastMs = performance.now() - t0;
-      ctba.stats[ch.name === 'fast' ? 'kc' : 'step'].push(ch.lastMs);
+      const key = ch.name === 'fast' ? 'kc' : 'step';
+      ctba.stats[key].push(ch.lastMs);
+      ctba.stats[key + 'Server'].push(ch.serverMs);
     }
     ch.busy = false;
     status();
